@@ -1,0 +1,46 @@
+# Two commands do all the set-up on a fresh machine with Python 3.11+:
+#   make lab    open the course in JupyterLab (creates .venv and installs the pack on first use)
+#   make test   run every test: unit tests, then every notebook under nbval
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+export MPLBACKEND := Agg
+
+.PHONY: lab test unit notebooks html key bench clean
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
+	  { echo "Python 3.11 or newer is needed (found: $$($(PYTHON) --version))"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test,lab]'
+	touch $(STAMP)
+
+lab: $(STAMP)
+	MPLBACKEND=module://matplotlib_inline.backend_inline $(BIN)/jupyter lab notebooks
+
+test: unit notebooks
+
+unit: $(STAMP)
+	$(BIN)/python -m pytest -n 2 tests
+
+# Notebooks run headless (HANDSON_LAB_HEADLESS=1: sliders render their default state once),
+# two notebooks at a time (--dist loadfile keeps each notebook in one kernel).
+notebooks: $(STAMP)
+	HANDSON_LAB_HEADLESS=1 $(BIN)/python -m pytest --nbval-lax -n 2 --dist loadfile \
+	  -p no:cacheprovider notebooks
+
+html: $(STAMP)
+	mkdir -p html
+	HANDSON_LAB_HEADLESS=1 $(BIN)/jupyter nbconvert --to html --execute --output-dir html \
+	  notebooks/*.ipynb
+
+key: $(STAMP)
+	HANDSON_LAB_HEADLESS=1 $(BIN)/handson-lab key --out answer-key
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/run_all.py
+
+clean:
+	rm -rf $(VENV) html answer-key

@@ -1,0 +1,31 @@
+"""handson_lab: the shared library of the HandsOn-SEA course pack.
+
+Submodules, one concept each (imported on first use, so ``import handson_lab`` stays fast):
+
+- ``params``: the handout's parameter tables, in SI units, with sources.
+- ``models``: linear state-space models built from matrices (the independent checks).
+- ``symbolic``: SymPy expression -> python-control transfer function, Routh array, display.
+- ``analysis``: numbers read off linear systems: stability, bandwidth, step metrics, gain limits.
+- ``plots``: Bode, step and root-locus figures with their key numbers marked.
+- ``widgets``: gain-slider panels that redraw figures.
+- ``answers``: ``record()`` a result and build the instructors' answer key.
+"""
+
+import importlib
+
+__version__ = "0.1.0"
+
+_SUBMODULES = {
+    "params", "models", "symbolic", "analysis", "plots", "widgets", "answers", "checks",
+    "robot", "controllers", "experiments", "matlog", "device", "data",
+}
+
+
+def __getattr__(name):
+    if name in _SUBMODULES:
+        return importlib.import_module(f"{__name__}.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_SUBMODULES])

@@ -1,0 +1,317 @@
+"""Numbers read off linear systems: stability, bandwidth, step metrics and gain limits.
+
+Every function takes a python-control system (or measured arrays) and returns plain values, so
+plots, widgets, experiments and notebooks all read a system the same way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import warnings
+
+import control
+import numpy as np
+from scipy.optimize import brentq
+from scipy.signal import BadCoefficients
+
+__all__ = [
+    "HALF_POWER_DB",
+    "tf_coefficients",
+    "poles",
+    "is_stable",
+    "classify",
+    "response",
+    "dc_gain",
+    "bandwidth",
+    "bandwidth_from_gains",
+    "StepMetrics",
+    "step_metrics",
+    "simulate_step",
+    "response_metrics",
+    "default_step_time",
+    "RootLocusCrossing",
+    "p_gain_limit",
+]
+
+#: The "-3 dB" level: exactly half power, |G| = |G(0)|/sqrt(2), which is -3.0103 dB.
+HALF_POWER_DB = -10.0 * math.log10(2.0)
+
+
+def _siso(sys):
+    if not isinstance(sys, control.LTI):
+        raise TypeError(f"a python-control system is needed, got {type(sys).__name__}")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise ValueError(f"a SISO system is needed; this one has {sys.ninputs} inputs and "
+                         f"{sys.noutputs} outputs")
+    return sys
+
+
+def tf_coefficients(sys) -> tuple[np.ndarray, np.ndarray]:
+    """Numerator and denominator coefficients (highest power first) of a SISO system.
+
+    A state-space model is converted, and leading numerator terms that the conversion leaves
+    from round-off (negligible at every frequency up to the fastest pole) are dropped.
+    """
+    sys = _siso(sys)
+    if isinstance(sys, control.TransferFunction):
+        tf = sys
+    else:
+        with warnings.catch_warnings():
+            # scipy flags the round-off terms this function trims below.
+            warnings.simplefilter("ignore", BadCoefficients)
+            tf = control.tf(sys)
+    num = np.atleast_1d(np.asarray(tf.num_array[0, 0], dtype=float))
+    den = np.atleast_1d(np.asarray(tf.den_array[0, 0], dtype=float))
+    den = np.trim_zeros(den, "f")
+    if not isinstance(sys, control.TransferFunction) and num.size > 1 and np.any(num):
+        rho = max(1.0, float(np.max(np.abs(np.roots(den))))) if den.size > 1 else 1.0
+        size = np.abs(num) * rho ** np.arange(num.size - 1, -1, -1)
+        keep = np.nonzero(size > 1e-9 * size.max())[0][0]
+        num = num[keep:]
+    num = np.trim_zeros(num, "f")
+    return (num if num.size else np.array([0.0])), den
+
+
+def poles(sys) -> np.ndarray:
+    """Poles of a SISO system (rad/s)."""
+    return np.asarray(_siso(sys).poles(), dtype=complex)
+
+
+def is_stable(sys, *, margin: float = 0.0) -> bool:
+    """True if every pole has real part < -margin (asymptotic stability; a pole at 0 is not)."""
+    p = poles(sys)
+    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
+    return bool(np.all(p.real < -margin - 1e-12 * scale))
+
+
+def classify(sys) -> str:
+    """``"stable"``, ``"integrating"`` (one pole at the origin, the rest stable: a position
+    driven by a velocity) or ``"unstable"``."""
+    p = poles(sys)
+    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
+    at_origin = np.abs(p) < 1e-12 * scale
+    rest = p[~at_origin]
+    if not np.all(rest.real < -1e-12 * scale):
+        return "unstable"
+    n0 = int(np.count_nonzero(at_origin))
+    return "stable" if n0 == 0 else "integrating" if n0 == 1 else "unstable"
+
+
+def response(sys, w) -> np.ndarray:
+    """Complex frequency response G(jw) at frequencies ``w`` (rad/s)."""
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    return np.asarray(_siso(sys)(1j * w), dtype=complex).reshape(-1)
+
+
+def dc_gain(sys) -> float:
+    """Gain at s = 0 (``inf`` for a system with an integrator)."""
+    p = poles(sys)
+    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
+    if np.any(np.abs(p) < 1e-12 * scale):
+        return math.inf
+    return float(np.real(response(sys, [0.0])[0]))
+
+
+def _magnitude(sys, w):
+    return np.abs(response(sys, w))
+
+
+def bandwidth(sys, *, level_db: float = HALF_POWER_DB, w_max: float = 1e7) -> float:
+    """Bandwidth in rad/s: the lowest frequency where |G(jw)| falls ``level_db`` below |G(0)|.
+
+    The reference is the DC gain, as for a closed loop. Returns ``inf`` if the gain never falls
+    that far below ``w_max``. Raises ``ValueError`` for an unstable system (its frequency
+    response is not what an experiment would measure) or one with an integrator (no DC gain).
+    """
+    kind = classify(sys)
+    if kind == "integrating":
+        raise ValueError("bandwidth needs a finite DC gain; this system has an integrator "
+                         "(close the loop first)")
+    if kind == "unstable":
+        raise ValueError("bandwidth of an unstable system: it has no steady sinusoidal response")
+    g0 = abs(dc_gain(sys))
+    if not math.isfinite(g0) or g0 == 0:
+        raise ValueError("bandwidth needs a finite, non-zero DC gain")
+    target = g0 * 10 ** (level_db / 20.0)
+    w = np.logspace(-3, math.log10(w_max), 2000)
+    below = np.nonzero(_magnitude(sys, w) < target)[0]
+    if below.size == 0:
+        return math.inf
+    i = below[0]
+    if i == 0:
+        return float(w[0])
+    return float(brentq(lambda x: float(_magnitude(sys, x)[0]) - target, w[i - 1], w[i], xtol=1e-12,
+                        rtol=1e-12))
+
+
+def bandwidth_from_gains(freq, gain, *, level_db: float = HALF_POWER_DB,
+                         reference: float | None = None) -> float:
+    """Bandwidth from measured gains: the interpolated crossing of the ``level_db`` line.
+
+    Parameters
+    ----------
+    freq : array
+        Frequencies in ascending order (any unit; the result is in the same unit).
+    gain : array
+        Measured gain (output amplitude over input amplitude), linear, not dB.
+    reference : float, optional
+        The gain the level is measured from; default: the gain at the lowest frequency.
+
+    Returns
+    -------
+    float
+        The first frequency at which the gain crosses ``reference * 10**(level_db/20)``,
+        interpolated linearly in dB against log frequency; ``nan`` if it never crosses.
+    """
+    f = np.asarray(freq, dtype=float)
+    g = np.asarray(gain, dtype=float)
+    if f.ndim != 1 or f.shape != g.shape or f.size < 2:
+        raise ValueError("freq and gain must be 1-D arrays of the same length (at least 2)")
+    if np.any(np.diff(f) <= 0) or np.any(f <= 0):
+        raise ValueError("freq must be positive and strictly ascending")
+    if np.any(~np.isfinite(g)) or np.any(g <= 0):
+        raise ValueError("gain must be finite and positive")
+    ref = g[0] if reference is None else float(reference)
+    db = 20 * np.log10(g / ref)
+    below = np.nonzero(db < level_db)[0]
+    if below.size == 0:
+        return math.nan
+    i = below[0]
+    if i == 0:
+        return float(f[0])
+    x0, x1 = np.log10(f[i - 1]), np.log10(f[i])
+    y0, y1 = db[i - 1], db[i]
+    return float(10 ** (x0 + (level_db - y0) * (x1 - x0) / (y1 - y0)))
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Step-response figures (SI units). ``overshoot`` is in percent of the final value."""
+
+    stable: bool
+    overshoot: float = math.nan
+    rise_time: float = math.nan
+    settling_time: float = math.nan
+    peak: float = math.nan
+    peak_time: float = math.nan
+    final_value: float = math.nan
+    undershoot: float = math.nan
+
+
+def default_step_time(sys, *, settle_factor: float = 8.0) -> float:
+    """A simulation horizon that shows the whole transient: ``settle_factor`` times the slowest
+    pole's time constant (s)."""
+    p = poles(sys)
+    p = p[np.abs(p) > 1e-9]
+    if p.size == 0:
+        return 1.0
+    slowest = float(np.min(np.abs(p.real[p.real < 0]))) if np.any(p.real < 0) else 1.0
+    return settle_factor / slowest
+
+
+def simulate_step(sys, T: float | None = None, *, n: int = 2000
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Unit step response ``(t, y)`` over ``T`` seconds (default: long enough for the slowest
+    pole to settle) of a stable or integrating system; ``ValueError`` for an unstable one."""
+    if classify(sys) == "unstable":
+        raise ValueError("the system is unstable: its step response diverges")
+    T = default_step_time(sys) if T is None else float(T)
+    if not (T > 0 and math.isfinite(T)):
+        raise ValueError(f"T must be a positive time in s, got {T}")
+    t = np.linspace(0.0, T, n)
+    return t, np.asarray(control.step_response(sys, t).outputs, dtype=float).reshape(-1)
+
+
+def response_metrics(t, y, *, final_value: float | None = None,
+                     settling_threshold: float = 0.02) -> StepMetrics:
+    """Step figures of a recorded response ``y(t)`` (simulated or logged).
+
+    ``final_value`` defaults to the last sample; overshoot and undershoot are in percent of it.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or t.shape != y.shape or t.size < 3:
+        raise ValueError("t and y must be 1-D arrays of the same length (at least 3)")
+    if not np.all(np.isfinite(y)):
+        return StepMetrics(stable=False)
+    kw = {} if final_value is None else {"final_output": final_value}
+    info = control.step_info(y, timepts=t, SettlingTimeThreshold=settling_threshold, **kw)
+    return StepMetrics(True, float(info["Overshoot"]), float(info["RiseTime"]),
+                       float(info["SettlingTime"]), float(info["Peak"]),
+                       float(info["PeakTime"]), float(info["SteadyStateValue"]),
+                       float(info["Undershoot"]))
+
+
+def step_metrics(sys, T: float | None = None, *, settling_threshold: float = 0.02,
+                 n: int = 2000) -> StepMetrics:
+    """Overshoot (%), 10–90 % rise time, 2 % settling time and peak of a unit step response.
+
+    An unstable system returns ``StepMetrics(stable=False)`` (all figures NaN) rather than a
+    diverging simulation.
+    """
+    if not is_stable(sys):
+        return StepMetrics(stable=False)
+    t, y = simulate_step(sys, T, n=n)
+    return response_metrics(t, y, final_value=dc_gain(sys),
+                            settling_threshold=settling_threshold)
+
+
+@dataclass(frozen=True)
+class RootLocusCrossing:
+    """Where a P-control root locus meets the imaginary axis.
+
+    ``gain`` is the loop gain K at which 1 + K G(s) = 0 first gets a pole with zero real part
+    (``inf`` if it never does); ``omega`` the crossing frequency (rad/s).
+    """
+
+    gain: float
+    omega: float
+
+    @property
+    def bounded(self) -> bool:
+        return math.isfinite(self.gain)
+
+
+def p_gain_limit(G) -> RootLocusCrossing:
+    """The gain at which the loop 1 + K G(s) = 0 goes unstable as K rises from 0.
+
+    Computed from the frequency where the locus meets the imaginary axis: at s = jw the
+    characteristic polynomial D + K N vanishes only if D(jw) / N(jw) is real and negative, which
+    is a polynomial equation in w. This is independent of the Routh array in
+    :func:`handson_lab.symbolic.routh_gain_limit`, so each can check the other.
+    """
+    num, den = tf_coefficients(G)
+    N, D = np.poly1d(num), np.poly1d(den)
+    # Im{D(jw) * conj(N(jw))} as a real polynomial in w.
+    j = np.poly1d([1j, 0])
+    Dj, Nj = D(j), N(j)
+    Nj_conj = np.poly1d(np.conj(Nj.coeffs))
+    imag = np.poly1d(np.imag((Dj * Nj_conj).coeffs))
+    real = np.poly1d(np.real((Dj * Nj_conj).coeffs))
+    nn = np.poly1d(np.real((Nj * Nj_conj).coeffs))
+    cands = []
+    roots = imag.roots if imag.order > 0 else np.array([])
+    scale = max(1.0, np.max(np.abs(np.roots(den)))) if len(den) > 1 else 1.0
+    for w in list(roots) + [0.0]:
+        if abs(np.imag(w)) > 1e-6 * max(1.0, abs(w)) or np.real(w) < 0:
+            continue
+        w = float(np.real(w))
+        if nn(w) == 0:
+            continue
+        k = -real(w) / nn(w)
+        if k > 0 and math.isfinite(k):
+            cands.append((float(k), w))
+    cands.sort()
+
+    def stable_at(k):
+        r = np.roots(np.polyadd(D.coeffs, k * N.coeffs))
+        return bool(np.all(r.real < -1e-9 * scale))
+
+    # The first candidate at which stability is lost; a crossing that restores stability (or
+    # touches the axis without crossing) is not a limit.
+    for k, w in cands:
+        if stable_at(k * (1 - 1e-6)) and not stable_at(k * (1 + 1e-6)):
+            return RootLocusCrossing(k, w)
+    return RootLocusCrossing(math.inf, math.nan)

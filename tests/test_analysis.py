@@ -1,0 +1,73 @@
+import math
+
+import control
+import numpy as np
+import pytest
+
+from handson_lab import analysis, models
+from handson_lab.params import TABLE1
+
+
+def test_first_order_bandwidth_is_the_corner():
+    assert analysis.bandwidth(control.tf([5], [0.1, 1])) == pytest.approx(10.0, rel=1e-9)
+
+
+def test_critically_damped_bandwidth():
+    wn = 10.0
+    T = control.tf([wn**2], [1, 2 * wn, wn**2])
+    assert analysis.bandwidth(T) == pytest.approx(wn * math.sqrt(math.sqrt(2) - 1), rel=1e-9)
+
+
+def test_bandwidth_rejects_unstable_and_integrators():
+    with pytest.raises(ValueError, match="unstable"):
+        analysis.bandwidth(control.tf([1], [1, -1]))
+    with pytest.raises(ValueError, match="DC gain"):
+        analysis.bandwidth(control.tf([1], [1, 1, 0]))
+
+
+def test_bandwidth_from_gains_interpolates_in_db_log_f():
+    f = np.array([1.0, 10.0, 100.0])
+    g = np.array([1.0, 1.0, 0.1])  # 0 dB, 0 dB, -20 dB: -3.01 dB at 10**(1 + 3.0103/20)
+    assert analysis.bandwidth_from_gains(f, g) == pytest.approx(10 ** (1 + 3.0103 / 20),
+                                                                rel=1e-4)
+    assert math.isnan(analysis.bandwidth_from_gains(f, [1.0, 1.0, 0.9]))
+    with pytest.raises(ValueError, match="ascending"):
+        analysis.bandwidth_from_gains([2.0, 1.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="positive"):
+        analysis.bandwidth_from_gains([1.0, 2.0], [1.0, -1.0])
+
+
+def test_step_metrics_of_a_second_order_system():
+    zeta, wn = 0.5, 4.0
+    m = analysis.step_metrics(control.tf([wn**2], [1, 2 * zeta * wn, wn**2]))
+    expected = 100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2))
+    assert m.stable and m.overshoot == pytest.approx(expected, rel=1e-3)
+    assert m.final_value == pytest.approx(1.0)
+    assert not analysis.step_metrics(control.tf([1], [1, -2])).stable
+
+
+def test_classify():
+    assert analysis.classify(control.tf([1], [1, 1])) == "stable"
+    assert analysis.classify(control.tf([1], [1, 1, 0])) == "integrating"
+    assert analysis.classify(control.tf([1], [1, 0, 0])) == "unstable"
+    assert analysis.classify(control.tf([1], [1, -1])) == "unstable"
+
+
+def test_p_gain_limit_matches_routh_for_a_cubic():
+    # s^3 + 2 s^2 + 3 s + K: Routh limit K = 6 at w = sqrt(3)
+    c = analysis.p_gain_limit(control.tf([1], [1, 2, 3, 0]))
+    assert c.gain == pytest.approx(6.0, rel=1e-9) and c.omega == pytest.approx(math.sqrt(3))
+    assert not analysis.p_gain_limit(control.tf([1], [1, 3, 0])).bounded
+
+
+def test_motor_limit_from_state_space():
+    c = analysis.p_gain_limit(models.rigid_motor_ss(TABLE1))
+    p = TABLE1
+    J, ke = models.reflected_inertia(p), models.back_emf_constant(p)
+    routh = (J * p.R + p.bm * p.L) * (p.bm * p.R + p.Km * ke) / (J * p.L * p.Km)
+    assert c.gain == pytest.approx(routh, rel=1e-6)
+
+
+def test_state_space_conversion_trims_round_off():
+    num, den = analysis.tf_coefficients(models.rigid_motor_ss(TABLE1))
+    assert len(num) == 1 and len(den) == 4
