@@ -4,6 +4,7 @@ Submodules, one concept each (imported on first use, so ``import handson_lab`` s
 
 - ``params``: the handout's parameter tables, in SI units, with sources.
 - ``models``: linear state-space models built from matrices (the independent checks).
+- ``drivetrain``: Figure 3 (drive-train mode and force sensor): equations of motion and matrices.
 - ``symbolic``: SymPy expression -> python-control transfer function, Routh array, display.
 - ``analysis``: numbers read off linear systems: stability, bandwidth, step metrics, gain limits.
 - ``plots``: Bode, step and root-locus figures with their key numbers marked.
@@ -17,7 +18,7 @@ __version__ = "0.1.0"
 
 _SUBMODULES = {
     "params", "models", "symbolic", "analysis", "plots", "widgets", "answers", "checks",
-    "robot", "controllers", "experiments", "matlog", "device", "data",
+    "robot", "controllers", "experiments", "matlog", "device", "drivetrain",
 }
 
 

@@ -17,6 +17,7 @@ import sympy as sp
 __all__ = [
     "substitutions",
     "evaluate",
+    "transfer_function",
     "num_den",
     "to_tf",
     "coefficients",
@@ -85,6 +86,22 @@ def evaluate(expr: sp.Expr, values) -> float | complex:
         raise ValueError(f"no value given for {', '.join(sorted(map(str, leftover)))}")
     c = complex(result.evalf())
     return c.real if c.imag == 0 else c
+
+
+def transfer_function(equations, unknowns, output: sp.Symbol, input: sp.Symbol) -> sp.Expr:
+    """Solve linear Laplace-domain equations for ``unknowns`` and return ``output / input``.
+
+    >>> s, X, U, a = sp.symbols("s X U a")
+    >>> transfer_function([sp.Eq(s * X + a * X, U)], [X], X, U)
+    1/(a + s)
+    """
+    solutions = sp.solve(list(equations), list(unknowns), dict=True)
+    if len(solutions) != 1:
+        raise ValueError(f"the equations have {len(solutions)} solutions for {unknowns}; "
+                         "a transfer function needs exactly one")
+    if output not in solutions[0]:
+        raise ValueError(f"{output} is not among the unknowns {unknowns}")
+    return sp.cancel(solutions[0][output] / input)
 
 
 def num_den(expr: sp.Expr, s: sp.Symbol, values=None) -> tuple[sp.Poly, sp.Poly]:
