@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from functools import lru_cache
 
 import control
 import numpy as np
@@ -27,8 +28,9 @@ import sympy as sp
 
 from .params import ParameterSet
 
-__all__ = ["s", "SYMBOLS", "HANDLES", "equations_of_motion", "Figure3", "crude_parameters",
-           "state_space", "mode_frequency", "K2_READINGS"]
+__all__ = ["s", "SYMBOLS", "HANDLES", "equations_of_motion", "symbolic_transfer_function",
+           "transfer_function", "Figure3", "crude_parameters", "state_space", "mode_frequency",
+           "K2_READINGS"]
 
 s = sp.Symbol("s")
 
@@ -71,6 +73,22 @@ def equations_of_motion(handle: str = "free") -> list[sp.Eq]:
     # on the motor-side second inertia.
     second = sp.Eq(S["J2"] * s**2 * Th2 + S["b2"] * s * Th2 - coupling + Ts / S["N"], 0)
     return [rotor, second, sensor]
+
+
+_OUTPUTS = {"theta_a": "Theta_a", "theta_2": "Theta_2", "T_sens": "T_sens"}
+
+
+@lru_cache(maxsize=None)
+def symbolic_transfer_function(handle: str, output: str) -> sp.Expr:
+    """``output / T_act`` solved from :func:`equations_of_motion` (``output`` as in
+    :func:`state_space`)."""
+    from .symbolic import transfer_function as solve
+
+    if output not in _OUTPUTS:
+        raise ValueError(f"output must be one of {tuple(_OUTPUTS)}, got {output!r}")
+    unknowns = [SYMBOLS[v] for v in _OUTPUTS.values()]
+    return solve(equations_of_motion(handle), unknowns, SYMBOLS[_OUTPUTS[output]],
+                 SYMBOLS["T_act"])
 
 
 @dataclass(frozen=True)
@@ -167,3 +185,12 @@ def state_space(f: Figure3, *, handle: str = "free", output: str = "theta_a"
          "T_sens": [[0.0, 0.0, f.kf / f.N, f.bf / f.N]]}[output]
     return control.ss(A, B, np.array(C), 0.0, inputs=["T_act"], outputs=[output],
                       states=["theta_a", "omega_a", "theta_2", "omega_2"])
+
+
+def transfer_function(f: Figure3, *, handle: str = "free", output: str = "theta_a"
+                      ) -> control.TransferFunction:
+    """The transfer function ``output / T_act`` of Figure 3 with numbers ``f``: the symbolic
+    solution of the equations of motion, substituted (compare :func:`state_space`)."""
+    from .symbolic import to_tf
+
+    return to_tf(symbolic_transfer_function(handle, output), s, f.subs())
