@@ -10,6 +10,12 @@ Submodules, one concept each (imported on first use, so ``import handson_lab`` s
 - ``plots``: Bode, step and root-locus figures with their key numbers marked.
 - ``widgets``: gain-slider panels that redraw figures.
 - ``answers``: ``record()`` a result and build the instructors' answer key.
+- ``device``: the extra parameters of the virtual robot (drive mode, friction, sensors), sourced.
+- ``robot``: the virtual HandsOn-SEA, a sampled-data simulation with switchable non-idealities.
+- ``controllers``: PD, PI, impedance and cascades the robot runs at its sample rate.
+- ``experiments``: step tests, the original lab's sine-sweep Bode protocol, gain-limit search.
+- ``matlog``: the original lab's MATLAB logs (``BW_<A>_<bias>.mat``), read and written.
+- ``calibration``: the virtual robot against the paper's published specifications.
 """
 
 import importlib
@@ -18,7 +24,7 @@ __version__ = "0.1.0"
 
 _SUBMODULES = {
     "params", "models", "symbolic", "analysis", "plots", "widgets", "answers", "checks",
-    "robot", "controllers", "experiments", "matlog", "device", "drivetrain",
+    "robot", "controllers", "experiments", "matlog", "device", "drivetrain", "calibration",
 }
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from .params import ParameterSet
 
-__all__ = ["reflected_inertia", "back_emf_constant", "rigid_motor_ss"]
+__all__ = ["reflected_inertia", "back_emf_constant", "rigid_motor_ss", "sea_plant_ss"]
 
 
 def back_emf_constant(p: ParameterSet) -> float:
@@ -52,3 +52,45 @@ def rigid_motor_ss(p: ParameterSet, *, inductance: bool = True) -> control.State
         C = np.array([[1.0, 0.0]])
         names = ["theta_a", "omega_a"]
     return control.ss(A, B, C, 0.0, inputs=["V"], outputs=["theta_a"], states=names)
+
+
+def sea_plant_ss(p: ParameterSet | None = None, environment=None, *,
+                 drive_compliance: bool = True, inductance: bool = True) -> control.StateSpace:
+    """The virtual robot's linear plant (Figure 3 with the handle) as a python-control system.
+
+    The same matrices the simulation in :mod:`handson_lab.robot` discretizes, for linear
+    analysis (poles, Bode plots, root loci) of the full model.
+
+    Parameters
+    ----------
+    p : ParameterSet, optional
+        By default :data:`handson_lab.device.DEVICE`.
+    environment : handson_lab.robot.Environment, optional
+        What the handle meets; by default clamped.
+    drive_compliance, inductance : bool
+        Keep the drive train's vibration mode and the motor inductance.
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs ``V`` (V), ``tau_fric`` (N*m at the rotor) and the environment's inputs; outputs
+        ``theta_a`` (rad, motor side), ``theta_p`` (rad, pulley side) and ``force`` (N at the
+        handle, flexure torque / Lh including its damping); states as in
+        :func:`handson_lab.robot.plant_model`.
+    """
+    from .device import DEVICE
+    from .robot import Clamped, plant_model
+
+    p = DEVICE if p is None else p
+    env = Clamped() if environment is None else environment
+    pm = plant_model(p, env, drive_compliance=drive_compliance, inductance=inductance)
+    n = len(pm.states)
+    C = np.zeros((3, n))
+    D = np.zeros((3, len(pm.inputs)))
+    C[0, pm.index("theta_a")] = 1.0
+    gear = "theta_g" if "theta_g" in pm.states else "theta_a"
+    C[1, pm.index(gear)] = 1.0 / (p.rg * p.rc)
+    C[2] = pm.c_torque / p.Lh
+    D[2] = pm.d_torque / p.Lh
+    return control.ss(pm.A, pm.B, C, D, inputs=list(pm.inputs),
+                      outputs=["theta_a", "theta_p", "force"], states=list(pm.states))

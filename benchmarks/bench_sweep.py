@@ -1,0 +1,173 @@
+"""Benchmark: the original lab's 24-trial force sweep on the virtual robot, and the same model
+and protocol run through python-control's ``input_output_response``.
+
+Run:  python benchmarks/bench_sweep.py [--control-trials 3] [--method LSODA]
+
+What it prints:
+
+1. the wall time of ``handson_lab.experiments.sine_sweep`` for the whole protocol (24 trials
+   of 4 s at 10 kHz = 960,000 controller steps, plus 0.5 s of settling per trial and the 24
+   sine fits), best of three;
+2. the same closed loop as a continuous-time python-control ``nlsys`` (plant, PI force loop,
+   PI velocity loop, the velocity filter as its continuous-time equivalent, the voltage
+   saturation and the Coulomb friction in the right-hand side; sampling, the one-sample delay,
+   quantization and noise cannot be expressed there and are left out of both runs compared),
+   integrated with a stiff solver on a subset of the trials; its time is extrapolated to 24
+   trials (the output says so);
+3. the speed ratio and how closely the two sets of gains agree on the trials both ran.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from handson_lab.controllers import (  # noqa: E402
+    LAB_FORCE_GAINS, LAB_VELOCITY_GAINS, lab_force_cascade,
+)
+from handson_lab.device import PAPER_DEVICE  # noqa: E402
+from handson_lab.experiments import LAB_FREQUENCIES, bode_gains, sine_sweep  # noqa: E402
+from handson_lab.robot import Clamped, Nonidealities, Robot  # noqa: E402
+
+AMPLITUDE, BIAS = 1.0, -1.5
+RTOL = 1e-4
+SETTLE, TRIAL, LOG = 0.5, 4.0, 0.02
+
+
+def continuous_closed_loop(robot: Robot, frequency: float):
+    """The force sweep's closed loop as a continuous-time python-control system.
+
+    States: the plant's (robot.plant.states), the force PI's integral, the velocity PI's
+    integral, the velocity filter's output. The reference ``bias + A*sin(2*pi*f*(t - settle))``
+    (``bias`` before ``settle``) is generated inside, so the system has no input.
+    """
+    import control
+
+    p, pm = robot.params, robot.plant
+    A, B = pm.A, pm.B
+    n = A.shape[0]
+    iw = pm.index("omega_a")
+    c_defl = pm.c_deflection
+    a_f, b_f = robot.velocity_filter()
+    ts = robot.sample_time
+    wc = -math.log(a_f) / ts                     # continuous corner of b/(z - a)
+    kdc = b_f / (1.0 - a_f)                      # its DC gain (0.9976)
+    kpf, kif = LAB_FORCE_GAINS["kp"], LAB_FORCE_GAINS["ki"]
+    kpv, kiv = LAB_VELOCITY_GAINS["kp"], LAB_VELOCITY_GAINS["ki"]
+    gain_f = p.kf / p.Lh
+    w = 2.0 * math.pi * frequency
+
+    def ref(t):
+        return BIAS if t < SETTLE else BIAS + AMPLITUDE * math.sin(w * (t - SETTLE))
+
+    def updfcn(t, x, u, params):
+        xp = x[:n]
+        force = gain_f * (c_defl @ xp)
+        e_f = ref(t) - force
+        v_ref = kpf * e_f + kif * x[n]
+        e_v = v_ref - x[n + 2] / p.rg
+        volts = min(max(kpv * e_v + kiv * x[n + 1], -p.v_max), p.v_max)
+        tau = -p.tau_c * min(max(xp[iw] / p.omega_s, -1.0), 1.0)
+        dx = np.empty(n + 3)
+        dx[:n] = A @ xp + B[:, 0] * volts + B[:, 1] * tau
+        dx[n] = e_f
+        dx[n + 1] = e_v
+        dx[n + 2] = wc * (kdc * xp[iw] - x[n + 2])
+        return dx
+
+    def outfcn(t, x, u, params):
+        return np.array([gain_f * (c_defl @ x[:n])])
+
+    return control.nlsys(updfcn, outfcn, inputs=0, outputs=["force"], states=n + 3,
+                         name="force_sweep_loop")
+
+
+def run_control(robot: Robot, freqs, method: str):
+    import control
+
+    gains, times = [], []
+    spt = int(round(TRIAL / LOG))
+    t_eval = SETTLE + np.arange(spt) * LOG
+    for f in freqs:
+        sys_ = continuous_closed_loop(robot, f)
+        t0 = time.perf_counter()
+        resp = control.input_output_response(
+            sys_, timepts=np.array([0.0, SETTLE + TRIAL]), inputs=0.0,
+            evaluation_times=t_eval, solve_ivp_method=method,
+            solve_ivp_kwargs={"rtol": RTOL, "atol": RTOL * 1e-3})
+        times.append(time.perf_counter() - t0)
+        y = np.asarray(resp.outputs).reshape(-1)
+        g, _ = bode_gains(t_eval - SETTLE, y, AMPLITUDE, BIAS, n_trials=1,
+                          samples_per_trial=spt, frequencies=[f])
+        gains.append(g[0])
+    return np.array(gains), np.array(times)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--control-trials", type=int, default=3,
+                    help="how many of the 24 trials to run through python-control (default 3)")
+    ap.add_argument("--method", default="LSODA", help="solve_ivp method (LSODA, Radau, BDF)")
+    ap.add_argument("--rtol", type=float, default=1e-4,
+                    help="solve_ivp relative tolerance (atol = rtol/1000)")
+    args = ap.parse_args(argv)
+    global RTOL
+    RTOL = args.rtol
+
+    robot = Robot(PAPER_DEVICE, Clamped())
+    ctrl = lab_force_cascade()
+    freqs = np.array(LAB_FREQUENCIES)
+
+    sine_sweep(robot, ctrl, AMPLITUDE, BIAS, frequencies=freqs[:2])      # warm-up
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        full = sine_sweep(robot, ctrl, AMPLITUDE, BIAS, frequencies=freqs)
+        best = min(best, time.perf_counter() - t0)
+    steps = int(round(len(freqs) * TRIAL / robot.sample_time))
+    print(f"handson_lab sine_sweep, full model, 24 trials x 4 s at 10 kHz ({steps:,} steps, "
+          f"+0.5 s settling per trial, 24 sine fits): {best:.3f} s (best of 3)")
+    print(f"  small-force bandwidth {full.bandwidth()}")
+
+    # the comparison: the same continuous physics on both sides
+    comparable = robot.replace(nonideal=Nonidealities().but(
+        encoder_quantization=False, force_quantization=False, sensor_noise=False))
+    fast = sine_sweep(comparable, ctrl, AMPLITUDE, BIAS, frequencies=freqs)
+    k = max(1, min(args.control_trials, len(freqs)))
+    pick = np.unique(np.round(np.linspace(0, len(freqs) - 1, k)).astype(int))
+    g_ctrl, t_ctrl = run_control(comparable, freqs[pick], args.method)
+    per_trial = float(t_ctrl.mean())
+    t_ctrl_24 = per_trial * len(freqs)
+    t_fast_cmp = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sine_sweep(comparable, ctrl, AMPLITUDE, BIAS, frequencies=freqs)
+        t_fast_cmp = min(t_fast_cmp, time.perf_counter() - t0)
+    print(f"python-control input_output_response ({args.method}, rtol {RTOL:g}) on "
+          f"{pick.size} of 24 trials ({', '.join(f'{f:g}' for f in freqs[pick])} Hz): "
+          f"{t_ctrl.sum():.1f} s, "
+          f"{per_trial:.2f} s per trial -> EXTRAPOLATED to 24 trials: {t_ctrl_24:.1f} s")
+    print(f"handson_lab on the same (quantization- and noise-free) model, 24 trials: "
+          f"{t_fast_cmp:.3f} s")
+    print(f"speed ratio (python-control extrapolated / handson_lab): "
+          f"{t_ctrl_24 / t_fast_cmp:.0f}x  (goal >= 50x)")
+    d_db = 20 * np.log10(fast.gains[pick] / g_ctrl)
+    for f, a, b, d in zip(freqs[pick], fast.gains[pick], g_ctrl, d_db):
+        print(f"  {f:5.1f} Hz  gain handson_lab {a:.4f}  python-control {b:.4f}  "
+              f"difference {d:+.3f} dB ({100 * (a / b - 1):+.2f} %)")
+    print(f"largest gain difference: {np.max(np.abs(d_db)):.3f} dB; the difference is the "
+          f"sampled-data loop (zero-order hold, one-sample delay, discrete filter and "
+          f"integrators) that the continuous-time model cannot express")
+    print(f"full model vs quantization/noise-free model, largest gain difference over 24 trials:"
+          f" {np.max(np.abs(full.gains_db - fast.gains_db)):.3f} dB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,115 @@
+"""The paper's published specifications, measured on the virtual robot the way the lab would.
+
+Each figure of ``device-facts.md`` ("Measured specifications (the paper, Table II)") that the
+virtual robot can be asked about is reproduced by an experiment of
+:mod:`handson_lab.experiments` under controllers built like the original lab's:
+
+===================== ============ ===========================================================
+specification          published    experiment
+===================== ============ ===========================================================
+velocity bandwidth     14 Hz        Module 1's PI velocity loop (Kp = 8, Ki = 40, LAUNCH.m) on
+                                    the detached motor, sine sweep at 10 rad/s (the first
+                                    amplitude of module 1's graphall.m), 0.5-20 Hz
+small force bandwidth  12 Hz        Module 6's force loop (PI force around the PI velocity
+                                    loop), clamped handle, A = 1 N, bias -1.5 N, 0.5-20 Hz
+large force bandwidth  7 Hz         the same controller, A = 4 N, bias -6 N (LAUNCH.m's largest)
+nominal speed          145 rpm      24 V on the free handle, steady gear-output speed
+continuous force       15 N         force held at the motor's continuous current ``i_cont``
+===================== ============ ===========================================================
+
+The sweeps run past the original 12 Hz (to 20 Hz) because two of the published bandwidths sit at
+or above 12 Hz and a crossing cannot be read beyond the last frequency measured.
+
+The force figures are measured on :data:`handson_lab.device.PAPER_DEVICE` (the paper's flexure,
+kf = 4 N*m/rad), on which the paper measured them; :func:`reproduce_specs` takes any parameter
+set, so a notebook can show what the handout's kf = 5 N*m/rad gives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .controllers import lab_force_cascade, lab_velocity_pi
+from .device import PAPER_DEVICE
+from .experiments import continuous_force, sine_sweep, speed_test
+from .params import ParameterSet
+from .robot import Clamped, Detached, Robot
+
+__all__ = ["SpecCheck", "PUBLISHED", "CALIBRATION_FREQUENCIES", "VELOCITY_AMPLITUDE",
+           "FORCE_AMPLITUDES", "reproduce_specs"]
+
+#: The published figures (device-facts.md, the paper's Table II).
+PUBLISHED = {
+    "velocity bandwidth": (14.0, "Hz"),
+    "small force bandwidth": (12.0, "Hz"),
+    "large force bandwidth": (7.0, "Hz"),
+    "nominal speed": (145.0, "rpm"),
+    "continuous force": (15.0, "N"),
+}
+
+#: 0.5, 1.0, ... 20 Hz: the original's steps, run on past its 12 Hz.
+CALIBRATION_FREQUENCIES = tuple(0.5 * k for k in range(1, 41))
+
+#: Velocity-test amplitude (rad/s at the gear output): module 1's graphall.m's first amplitude.
+#: (LAUNCH.m's 15 rad/s is above the virtual device's top speed of 13.7 rad/s at 24 V.)
+VELOCITY_AMPLITUDE = 10.0
+
+#: Small and large force amplitudes (N) with the original's bias of -1.5 A.
+FORCE_AMPLITUDES = (1.0, 4.0)
+
+
+@dataclass(frozen=True)
+class SpecCheck:
+    """One published figure next to the virtual robot's.
+
+    Attributes
+    ----------
+    name, unit : str
+    published, virtual : float
+    """
+
+    name: str
+    unit: str
+    published: float
+    virtual: float
+
+    @property
+    def error(self) -> float:
+        """(virtual - published) / published."""
+        return (self.virtual - self.published) / self.published
+
+    def __str__(self):
+        return (f"{self.name:22s} published {self.published:6.1f} {self.unit:3s}  virtual "
+                f"{self.virtual:6.1f} {self.unit:3s}  ({100 * self.error:+.0f} %)")
+
+
+def reproduce_specs(params: ParameterSet = PAPER_DEVICE, *, seed: int = 0) -> list[SpecCheck]:
+    """Measure every published figure on the virtual robot (a few seconds).
+
+    Parameters
+    ----------
+    params : ParameterSet
+        The device (default the paper's, :data:`~handson_lab.device.PAPER_DEVICE`).
+    seed : int
+        Sensor-noise seed.
+
+    Returns
+    -------
+    list of SpecCheck
+        In the order of :data:`PUBLISHED`.
+    """
+    freqs = CALIBRATION_FREQUENCIES
+    vel = sine_sweep(Robot(params, Detached()), lab_velocity_pi(), VELOCITY_AMPLITUDE,
+                     frequencies=freqs, signal="velocity_meas", seed=seed)
+    force_loop = lab_force_cascade()                 # one controller for both amplitudes
+    clamped = Robot(params, Clamped())
+    small, large = (sine_sweep(clamped, force_loop, a, -1.5 * a, frequencies=freqs,
+                               signal="force_meas", seed=seed) for a in FORCE_AMPLITUDES)
+    values = {
+        "velocity bandwidth": vel.bandwidth().hz,
+        "small force bandwidth": small.bandwidth().hz,
+        "large force bandwidth": large.bandwidth().hz,
+        "nominal speed": speed_test(Robot(params)).rpm,
+        "continuous force": continuous_force(Robot(params)).force,
+    }
+    return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k])) for k in PUBLISHED]

@@ -1,0 +1,150 @@
+"""MATLAB logs of the original lab: names, round trip, and gains as Bode_fit.m computes them."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+import scipy.optimize
+
+from handson_lab.controllers import lab_force_cascade
+from handson_lab.experiments import bode_gains, sine_sweep
+from handson_lab.matlog import (
+    BodeLog, from_sweep, log_filename, matlab_num2str, read_bode_log, write_bode_log,
+)
+from handson_lab.robot import Robot
+
+SAMPLE_DIR = Path(__file__).resolve().parents[1] / "data" / "sample_logs"
+
+
+def bode_fit_m(t_all, f_all, ref_amp, bias, trcount):
+    """What MATLAB's Bode_fit.m computes, written out independently for the test.
+
+    for i=1:trcount, beg=200*(i-1)+1; interv=beg+50:beg+200-1;
+        cfun=fit(t_all(interv), f_all(interv)-Bias, 'sin1'); vgain(i)=a1/RefAmp
+    'sin1' is a1*sin(b1*x+c1) fitted by least squares; here the least-squares optimum is found
+    by variable projection (a dense frequency scan, then Brent), not by the library's method.
+    """
+    vgain = np.zeros(trcount)
+    for i in range(1, trcount + 1):
+        beg = 200 * (i - 1) + 1
+        interv = np.arange(beg + 50, beg + 200) - 1          # MATLAB 1-based -> 0-based
+        x, y = t_all[interv], f_all[interv] - bias
+
+        def sse(w):
+            X = np.column_stack([np.sin(w * x), np.cos(w * x)])
+            c, *_ = np.linalg.lstsq(X, y, rcond=None)
+            return float(np.sum((X @ c - y) ** 2)), c
+
+        grid = np.linspace(2 * np.pi * 0.2, 2 * np.pi * 15, 6000)
+        k = int(np.argmin([sse(w)[0] for w in grid]))
+        w = scipy.optimize.minimize_scalar(lambda w: sse(w)[0], bounds=(grid[k - 1],
+                                           grid[k + 1]), method="bounded",
+                                           options={"xatol": 1e-12}).x
+        vgain[i - 1] = math.hypot(*sse(w)[1]) / ref_amp
+    return vgain
+
+
+def synthetic_log(ref_amp=2.0, bias=-3.0, trcount=6, seed=0):
+    """A log shaped like the real ones: 4801 samples at 50 Hz, global time, a transient in the
+    first second of each trial, a gain that falls with frequency, harmonics and noise."""
+    rng = np.random.default_rng(seed)
+    n = trcount * 200
+    t_all = np.zeros(n + 1)                      # zeros(t_to_run*s_f+1, 1) as in force_bode.m
+    f_all = np.zeros(n + 1)
+    t_all[:n] = 0.02 * np.arange(1, n + 1)
+    for i in range(trcount):
+        f = 0.5 * (i + 1)
+        sl = slice(200 * i, 200 * (i + 1))
+        tau = t_all[sl] - 4 * i
+        g = 1 / math.sqrt(1 + (f / 2.0) ** 2)
+        f_all[sl] = (bias + ref_amp * g * np.sin(2 * np.pi * f * tau - 0.3 * f)
+                     + 0.1 * ref_amp * np.sin(4 * np.pi * f * tau)
+                     + 0.4 * np.exp(-tau / 0.2) + 0.02 * rng.normal(size=200))
+    return t_all, f_all
+
+
+def test_num2str_and_file_names_follow_matlab():
+    assert log_filename(2, -3) == "BW_2_-3.mat"
+    assert log_filename(1, -1.5) == "BW_1_-1.5.mat"
+    assert log_filename(3, -4.5) == "BW_3_-4.5.mat"
+    assert log_filename(15, 0) == "BW_15_0.mat"
+    assert matlab_num2str(math.pi) == "3.1416"
+    with pytest.raises(ValueError):
+        matlab_num2str(float("nan"))
+
+
+def test_gains_from_a_log_in_the_original_format_match_bode_fit_m(tmp_path):
+    t_all, f_all = synthetic_log()
+    vgain = bode_fit_m(t_all, f_all, 2.0, -3.0, 6)
+    # saved as MATLAB's save(str,'t_all','f_all','vgain') does: column vectors
+    path = tmp_path / "BW_2_-3.mat"
+    scipy.io.savemat(path, {"t_all": t_all[:, None], "f_all": f_all[:, None],
+                            "vgain": vgain[:, None]})
+    log = read_bode_log(path)
+    assert (log.amplitude, log.bias, log.signal_name, log.n_trials) == (2.0, -3.0, "f_all", 6)
+    gains, _ = bode_gains(log.t_all, log.y_all, log.amplitude, log.bias, n_trials=log.n_trials)
+    np.testing.assert_allclose(gains, log.vgain, rtol=1e-7)
+
+
+def test_simulated_sweep_round_trip(tmp_path):
+    sw = sine_sweep(Robot(), lab_force_cascade(), 2.0, -3.0, frequencies=[1.0, 4.0, 9.0])
+    path = write_bode_log(from_sweep(sw), tmp_path)
+    assert path.name == "BW_2_-3.mat"
+    raw = scipy.io.loadmat(path)
+    assert raw["t_all"].shape == (600, 1) and raw["f_all"].shape == (600, 1)
+    assert raw["vgain"].shape == (3, 1)
+    log = read_bode_log(path)
+    np.testing.assert_array_equal(log.t_all, sw.t_all)
+    np.testing.assert_array_equal(log.y_all, sw.y_all)
+    np.testing.assert_array_equal(log.vgain, sw.gains)
+    gains, _ = bode_gains(log.t_all, log.y_all, log.amplitude, log.bias, n_trials=3)
+    np.testing.assert_allclose(gains, sw.gains, rtol=1e-9)   # FFT start or drive hint: same
+
+
+def test_velocity_logs_and_explicit_names(tmp_path):
+    t = 0.02 * np.arange(400)
+    v = 15 * np.sin(2 * np.pi * 0.5 * t)
+    write_bode_log(BodeLog(t, v, "v_all", np.array([1.0, 1.0]), 15.0, 0.0), tmp_path)
+    log = read_bode_log(tmp_path / "BW_15_0.mat")
+    assert log.signal_name == "v_all" and log.amplitude == 15.0
+    scipy.io.savemat(tmp_path / "old.mat", {"t_all": t[:, None], "vel_all": v[:, None]})
+    old = read_bode_log(tmp_path / "old.mat", amplitude=15, bias=0)
+    assert old.signal_name == "vel_all" and old.vgain is None and old.amplitude == 15.0
+
+
+def test_reader_errors_are_clear(tmp_path):
+    with pytest.raises(ValueError, match="no such file"):
+        read_bode_log(tmp_path / "missing.mat")
+    scipy.io.savemat(tmp_path / "BW_1_0.mat", {"x": np.ones(3)})
+    with pytest.raises(ValueError, match="t_all"):
+        read_bode_log(tmp_path / "BW_1_0.mat")
+    scipy.io.savemat(tmp_path / "BW_2_0.mat", {"t_all": np.ones(3)})
+    with pytest.raises(ValueError, match="f_all"):
+        read_bode_log(tmp_path / "BW_2_0.mat")
+    scipy.io.savemat(tmp_path / "BW_3_0.mat", {"t_all": np.ones(3), "f_all": np.ones(4)})
+    with pytest.raises(ValueError, match="samples"):
+        read_bode_log(tmp_path / "BW_3_0.mat")
+    (tmp_path / "BW_4_0.mat").write_bytes(b"MATLAB 7.3 MAT-file" + b" " * 200)
+    with pytest.raises(ValueError, match="7.3"):
+        read_bode_log(tmp_path / "BW_4_0.mat")
+    (tmp_path / "BW_5_0.mat").write_bytes(b"not a mat file at all" * 20)
+    with pytest.raises(ValueError, match="not a readable"):
+        read_bode_log(tmp_path / "BW_5_0.mat")
+    with pytest.raises(ValueError, match="amplitude and bias"):
+        write_bode_log(BodeLog(np.ones(2), np.ones(2), "f_all", None), tmp_path)
+    with pytest.raises(ValueError, match="signal_name"):
+        write_bode_log(BodeLog(np.ones(2), np.ones(2), "x_all", None, 1.0, 0.0), tmp_path)
+
+
+@pytest.mark.skipif(not any(SAMPLE_DIR.glob("BW_*.mat")),
+                    reason="the original lab's sample logs (MatlabSimulink/module6/sample_data/"
+                           "BW_*.mat) are not in this repository: they are binary and could not "
+                           "be retrieved here; put them in data/sample_logs/ to run this test")
+def test_real_sample_logs_reproduce_their_stored_vgain():
+    for path in sorted(SAMPLE_DIR.glob("BW_*.mat")):
+        log = read_bode_log(path)
+        n = log.n_trials
+        gains, _ = bode_gains(log.t_all, log.y_all, log.amplitude, log.bias, n_trials=n)
+        np.testing.assert_allclose(gains, log.vgain, rtol=1e-3, err_msg=path.name)
