@@ -163,7 +163,8 @@ def bandwidth_from_gains(freq, gain, *, level_db: float = HALF_POWER_DB,
     -------
     float
         The first frequency at which the gain crosses ``reference * 10**(level_db/20)``,
-        interpolated linearly in dB against log frequency; ``nan`` if it never crosses.
+        interpolated linearly in dB against log frequency; ``inf`` if it does not cross
+        within the data (the bandwidth lies above the highest frequency measured).
     """
     f = np.asarray(freq, dtype=float)
     g = np.asarray(gain, dtype=float)
@@ -177,7 +178,7 @@ def bandwidth_from_gains(freq, gain, *, level_db: float = HALF_POWER_DB,
     db = 20 * np.log10(g / ref)
     below = np.nonzero(db < level_db)[0]
     if below.size == 0:
-        return math.nan
+        return math.inf
     i = below[0]
     if i == 0:
         return float(f[0])
@@ -188,16 +189,121 @@ def bandwidth_from_gains(freq, gain, *, level_db: float = HALF_POWER_DB,
 
 @dataclass(frozen=True)
 class StepMetrics:
-    """Step-response figures (SI units). ``overshoot`` is in percent of the final value."""
+    """Numbers read off a step response (the response's own units and seconds).
+
+    Attributes
+    ----------
+    stable : bool
+        False for an unstable system or a record with non-finite samples (all else NaN).
+    final_value : float
+        Mean of the last 10 % of the record.
+    steady_state_error : float
+        ``target - final_value``.
+    overshoot : float
+        Peak beyond the target, in percent of the step (0 if none).
+    undershoot : float
+        Largest excursion the wrong way before the response moves, in percent of the step.
+    rise_time : float
+        10 % to 90 % of the step (s); ``inf`` if never reached.
+    settling_time : float
+        Time after the step from which the response stays within ``band`` of the target (s);
+        ``inf`` if it never settles within the record.
+    peak, peak_time : float
+        The largest value in the step's direction and when it occurs.
+    band : float
+        The settling band used (the response's unit).
+    """
 
     stable: bool
+    final_value: float = math.nan
+    steady_state_error: float = math.nan
     overshoot: float = math.nan
+    undershoot: float = math.nan
     rise_time: float = math.nan
     settling_time: float = math.nan
     peak: float = math.nan
     peak_time: float = math.nan
-    final_value: float = math.nan
-    undershoot: float = math.nan
+    band: float = math.nan
+
+
+def response_metrics(t, y, target: float | None = None, *, initial: float | None = None,
+                     t_step: float = 0.0, band: float = 0.02, resolution: float = 0.0
+                     ) -> StepMetrics:
+    """Step figures of a recorded response ``y(t)``, simulated or logged.
+
+    Parameters
+    ----------
+    t, y : array_like
+        Time (s) and response, 1-D.
+    target : float, optional
+        The commanded final value; default: the record's final value (its last 10 %).
+    initial : float, optional
+        Value before the step; by default ``y`` at ``t_step``.
+    t_step : float
+        When the step was applied (s).
+    band : float
+        Settling band as a fraction of the step size (2 % by default).
+    resolution : float
+        Sensor resolution (e.g. one encoder count); the band is never narrower than 1.5
+        resolutions, because a quantized reading cannot settle closer than that.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or t.shape != y.shape or t.size < 3:
+        raise ValueError(f"t and y must be 1-D of one length >= 3, got {t.shape}, {y.shape}")
+    if not 0 < band < 1:
+        raise ValueError(f"band must be a fraction in (0, 1), got {band!r}")
+    if not (math.isfinite(resolution) and resolution >= 0):
+        raise ValueError(f"resolution must be >= 0, got {resolution!r}")
+    if not np.all(np.isfinite(y)):
+        return StepMetrics(stable=False)
+    after = t >= t_step
+    if after.sum() < 3:
+        raise ValueError("fewer than 3 samples after t_step")
+    ta, ya = t[after], y[after]
+    n_tail = max(1, ya.size // 10)
+    final = float(ya[-n_tail:].mean())
+    target = final if target is None else float(target)
+    if not math.isfinite(target):
+        raise ValueError(f"target must be finite, got {target!r}")
+    y0 = float(ya[0]) if initial is None else float(initial)
+    step = target - y0
+    if step == 0:
+        raise ValueError("target equals the initial value: there is no step")
+    sign = math.copysign(1.0, step)
+    progress = sign * (ya - y0) / abs(step)  # 0 -> 1 along the step
+    k_peak = int(np.argmax(progress))
+    overshoot = max(0.0, 100.0 * (progress[k_peak] - 1.0))
+    undershoot = max(0.0, -100.0 * float(np.min(progress)))
+
+    def first_time(level):
+        k = np.flatnonzero(progress >= level)
+        return float(ta[k[0]]) if k.size else math.inf
+
+    rise = first_time(0.9) - first_time(0.1)
+    width = max(band * abs(step), 1.5 * resolution)
+    outside = np.flatnonzero(np.abs(ya - target) > width)
+    if outside.size == 0:
+        settle = 0.0
+    elif outside[-1] == ya.size - 1:
+        settle = math.inf
+    else:
+        settle = float(ta[outside[-1] + 1] - t_step)
+    return StepMetrics(True, final, target - final, overshoot, undershoot, rise, settle,
+                       float(ya[k_peak]), float(ta[k_peak] - t_step), width)
+
+
+def step_metrics(sys, T: float | None = None, *, band: float = 0.02, n: int = 2000
+                 ) -> StepMetrics:
+    """Overshoot (%), 10–90 % rise time, 2 % settling time and peak of a unit step response.
+
+    An unstable system returns ``StepMetrics(stable=False)`` (all figures NaN) rather than a
+    diverging simulation.
+    """
+    if not is_stable(sys):
+        return StepMetrics(stable=False)
+    t, y = simulate_step(sys, T, n=n)
+    return response_metrics(t, y, dc_gain(sys), initial=0.0, band=band)
 
 
 def default_step_time(sys, *, settle_factor: float = 8.0) -> float:
@@ -222,40 +328,6 @@ def simulate_step(sys, T: float | None = None, *, n: int = 2000
         raise ValueError(f"T must be a positive time in s, got {T}")
     t = np.linspace(0.0, T, n)
     return t, np.asarray(control.step_response(sys, t).outputs, dtype=float).reshape(-1)
-
-
-def response_metrics(t, y, *, final_value: float | None = None,
-                     settling_threshold: float = 0.02) -> StepMetrics:
-    """Step figures of a recorded response ``y(t)`` (simulated or logged).
-
-    ``final_value`` defaults to the last sample; overshoot and undershoot are in percent of it.
-    """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if t.ndim != 1 or t.shape != y.shape or t.size < 3:
-        raise ValueError("t and y must be 1-D arrays of the same length (at least 3)")
-    if not np.all(np.isfinite(y)):
-        return StepMetrics(stable=False)
-    kw = {} if final_value is None else {"final_output": final_value}
-    info = control.step_info(y, timepts=t, SettlingTimeThreshold=settling_threshold, **kw)
-    return StepMetrics(True, float(info["Overshoot"]), float(info["RiseTime"]),
-                       float(info["SettlingTime"]), float(info["Peak"]),
-                       float(info["PeakTime"]), float(info["SteadyStateValue"]),
-                       float(info["Undershoot"]))
-
-
-def step_metrics(sys, T: float | None = None, *, settling_threshold: float = 0.02,
-                 n: int = 2000) -> StepMetrics:
-    """Overshoot (%), 10–90 % rise time, 2 % settling time and peak of a unit step response.
-
-    An unstable system returns ``StepMetrics(stable=False)`` (all figures NaN) rather than a
-    diverging simulation.
-    """
-    if not is_stable(sys):
-        return StepMetrics(stable=False)
-    t, y = simulate_step(sys, T, n=n)
-    return response_metrics(t, y, final_value=dc_gain(sys),
-                            settling_threshold=settling_threshold)
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,8 @@
 
 Each experiment has two halves: a function that *runs* it on the virtual robot (``step_test``,
 ``sine_sweep``, ``gain_limit``, ``speed_test``, ``continuous_force``) and a function that
-*analyses* measured data (``step_metrics``, ``fit_sine``, ``bode_gains``, ``bandwidth``,
-``classify``), which takes plain arrays, so a log of the real device goes through the same
+*analyses* measured data (``fit_sine``, ``bode_gains``, ``bandwidth``, ``classify``, and
+:func:`handson_lab.analysis.response_metrics` for steps), which takes plain arrays, so a log of the real device goes through the same
 analysis (see :mod:`handson_lab.matlog`).
 
 The Bode protocol is the original lab's (``MatlabSimulink/module1/Bode Test/LAUNCH.m``,
@@ -29,11 +29,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from . import analysis
+from .analysis import StepMetrics, response_metrics
 from .robot import Clamped, Detached, Free, Robot, TorqueProfile, Trace, simulate
 
 __all__ = [
     "SineFit", "fit_sine", "bode_gains", "Bandwidth", "bandwidth", "SweepResult",
-    "sine_sweep", "sweep_reference", "StepMetrics", "step_metrics", "StepResult", "step_test",
+    "sine_sweep", "sweep_reference", "StepResult", "step_test",
     "Verdict", "classify", "GainLimit", "gain_limit", "SpeedResult", "speed_test",
     "ContinuousForce", "continuous_force", "LAB_FREQUENCIES",
 ]
@@ -284,7 +286,8 @@ class Bandwidth:
         return f"above the highest frequency measured (no {self.level_db:g} dB crossing)"
 
 
-def bandwidth(frequencies, gains, *, level_db: float = -3.0, reference: float | str = 1.0,
+def bandwidth(frequencies, gains, *, level_db: float = analysis.HALF_POWER_DB,
+              reference: float | str = 1.0,
               scale: str = "log10") -> Bandwidth:
     """Bandwidth from measured gains: the first downward crossing of ``level_db``.
 
@@ -295,7 +298,7 @@ def bandwidth(frequencies, gains, *, level_db: float = -3.0, reference: float | 
     gains : array_like
         Linear gains (``vgain``), > 0.
     level_db : float
-        The level, default -3 dB.
+        The level, default -3.01 dB (half power).
     reference : float or "first"
         Gain the level is relative to: 1.0 (default, a tracking loop), or ``"first"`` for the
         lowest-frequency gain.
@@ -307,35 +310,17 @@ def bandwidth(frequencies, gains, *, level_db: float = -3.0, reference: float | 
     -------
     Bandwidth
     """
-    f = _finite_array(frequencies, "frequencies")
+    if scale not in ("log10", "matlab_ln"):
+        raise ValueError(f"scale must be 'log10' or 'matlab_ln', got {scale!r}")
     g = _finite_array(gains, "gains")
-    if f.shape != g.shape or f.size < 2:
-        raise ValueError(f"frequencies and gains must be 1-D of one length >= 2, got "
-                         f"{f.shape} and {g.shape}")
-    if np.any(np.diff(f) <= 0) or f[0] <= 0:
-        raise ValueError("frequencies must be positive and increasing")
     if np.any(g <= 0):
         raise ValueError("gains must be > 0")
-    if scale == "log10":
-        to_db = lambda x: 20.0 * np.log10(x)  # noqa: E731
-    elif scale == "matlab_ln":
-        to_db = lambda x: 20.0 * np.log(x)  # noqa: E731
-    else:
-        raise ValueError(f"scale must be 'log10' or 'matlab_ln', got {scale!r}")
-    if reference == "first":
-        ref = float(g[0])
-    else:
-        ref = _positive(reference, "reference")
-    db = to_db(g / ref)
-    below = np.flatnonzero(db < level_db)
-    if below.size == 0:
-        return Bandwidth(math.inf, False, level_db, ref)
-    i = int(below[0])
-    if i == 0:
-        return Bandwidth(float(f[0]), True, level_db, ref)
-    lf = np.log(f[i - 1:i + 1])
-    x = (level_db - db[i - 1]) / (db[i] - db[i - 1])
-    return Bandwidth(float(np.exp(lf[0] + x * (lf[1] - lf[0]))), True, level_db, ref)
+    ref = float(g[0]) if reference == "first" else _positive(reference, "reference")
+    # 20*ln(g) < L  is  20*log10(g) < L/ln(10): the same crossing, read on the other axis.
+    level = level_db if scale == "log10" else level_db / math.log(10.0)
+    hz = analysis.bandwidth_from_gains(_finite_array(frequencies, "frequencies"), g,
+                                       level_db=level, reference=ref)
+    return Bandwidth(hz, math.isfinite(hz), level_db, ref)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -486,100 +471,6 @@ def _classify_trace(tr: Trace, v_max: float, **kw) -> list[Verdict]:
 # ---------------------------------------------------------------------------------------------
 # Step test
 # ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class StepMetrics:
-    """Numbers read off a step response (the response's own units and seconds).
-
-    Attributes
-    ----------
-    final_value : float
-        Mean of the last 10 % of the record.
-    steady_state_error : float
-        ``target - final_value``.
-    overshoot_percent : float
-        Peak beyond the target as a percentage of the step (0 if none).
-    rise_time : float
-        10 % to 90 % of the step (s); ``inf`` if never reached.
-    settling_time : float
-        Time after the step from which the response stays within the band (s); ``inf`` if it
-        never settles.
-    band : float
-        The settling band used (same unit as the response).
-    """
-
-    final_value: float
-    steady_state_error: float
-    overshoot_percent: float
-    rise_time: float
-    settling_time: float
-    band: float
-
-
-def step_metrics(t, y, target: float, *, initial: float | None = None, t_step: float = 0.0,
-                 band: float = 0.02, resolution: float = 0.0) -> StepMetrics:
-    """Overshoot, rise and settling time and steady-state error of a step response.
-
-    Parameters
-    ----------
-    t, y : array_like
-        Time (s) and response, 1-D.
-    target : float
-        The commanded final value.
-    initial : float, optional
-        Value before the step; by default ``y`` at ``t_step``.
-    t_step : float
-        When the step was applied (s).
-    band : float
-        Settling band as a fraction of the step size (2 % by default).
-    resolution : float
-        Sensor resolution (e.g. one encoder count); the band is never narrower than
-        1.5 resolutions, because a quantized reading cannot settle closer than that.
-
-    Returns
-    -------
-    StepMetrics
-    """
-    t = _finite_array(t, "t")
-    y = _finite_array(y, "y")
-    if t.shape != y.shape or t.size < 3:
-        raise ValueError(f"t and y must be 1-D of one length >= 3, got {t.shape}, {y.shape}")
-    if not math.isfinite(target):
-        raise ValueError(f"target must be finite, got {target!r}")
-    if not 0 < band < 1:
-        raise ValueError(f"band must be a fraction in (0, 1), got {band!r}")
-    if not (math.isfinite(resolution) and resolution >= 0):
-        raise ValueError(f"resolution must be >= 0, got {resolution!r}")
-    after = t >= t_step
-    if after.sum() < 3:
-        raise ValueError("fewer than 3 samples after t_step")
-    ta, ya = t[after], y[after]
-    y0 = float(ya[0]) if initial is None else float(initial)
-    step = target - y0
-    if step == 0:
-        raise ValueError("target equals the initial value: there is no step")
-    s = math.copysign(1.0, step)
-    n_tail = max(1, ya.size // 10)
-    final = float(ya[-n_tail:].mean())
-    peak = float(np.max(s * (ya - target)))
-    overshoot = max(0.0, 100.0 * peak / abs(step))
-    prog = s * (ya - y0) / abs(step)                 # 0 -> 1 along the step
-
-    def first_time(level):
-        k = np.flatnonzero(prog >= level)
-        return float(ta[k[0]]) if k.size else math.inf
-
-    rise = first_time(0.9) - first_time(0.1)
-    bw = max(band * abs(step), 1.5 * resolution)
-    outside = np.flatnonzero(np.abs(ya - target) > bw)
-    if outside.size == 0:
-        settle = 0.0
-    elif outside[-1] == ya.size - 1:
-        settle = math.inf
-    else:
-        settle = float(ta[outside[-1] + 1] - t_step)
-    return StepMetrics(final, float(target - final), overshoot, rise, settle, bw)
-
-
 @dataclass
 class StepResult:
     """A step test on the virtual robot: the trace, and per trial the metrics and verdict."""
@@ -656,7 +547,7 @@ def step_test(robot: Robot, controller, step: float, *, duration: float = 1.0,
                   duration, n=n, seed=seed)
     y = tr.signal(signal)
     res = _resolution(robot, signal)
-    metrics = [step_metrics(tr.t, y[b], step_value, initial=0.0, t_step=t_step, band=band,
+    metrics = [response_metrics(tr.t, y[b], step_value, initial=0.0, t_step=t_step, band=band,
                             resolution=res) for b in range(tr.n_trials)]
     verdicts = _classify_trace(tr, robot.params.v_max, **classify_kw)
     return StepResult(tr, signal, metrics, verdicts)

@@ -212,17 +212,17 @@ def step_plot(systems, labels=None, *, T: float | None = None, annotate: bool = 
         if kind == "integrating":
             ax.plot(t, y, color=c, label=f"{label} (integrates: no final value)")
             continue
-        m = analysis.response_metrics(t, y, final_value=amplitude * analysis.dc_gain(sys))
+        target = amplitude * analysis.dc_gain(sys)
+        m = analysis.response_metrics(t, y, target, initial=0.0)
         text = (f"{label}: overshoot {m.overshoot:.1f} %, rise {m.rise_time * 1e3:.3g} ms, "
                 f"settling {m.settling_time * 1e3:.3g} ms") if annotate else label
         ax.plot(t, y, color=c, label=text)
         if annotate:
             if m.overshoot > 0.1:
-                ax.plot([m.peak_time], [np.sign(m.final_value or 1) * m.peak], "^", color=c,
-                        ms=5)
+                ax.plot([m.peak_time], [m.peak], "^", color=c, ms=5)
             if math.isfinite(m.settling_time):
                 ax.axvline(m.settling_time, color=c, ls=":", lw=1)
-            ax.axhline(m.final_value, color=c, ls="--", lw=0.6, alpha=0.6)
+            ax.axhline(target, color=c, ls="--", lw=0.6, alpha=0.6)
     if all(k == "unstable" for k in kinds):
         mark_unstable(ax)
     ax.set_xlabel("time (s)")
@@ -349,7 +349,7 @@ class LoopView:
             return self.fig
         t, y = analysis.simulate_step(T, n=self.n)
         g0 = analysis.dc_gain(T)
-        m = analysis.response_metrics(t, y, final_value=g0)
+        m = analysis.response_metrics(t, y, g0, initial=0.0)
         self.step_line.set_data(t, y)
         self.final_line.set_ydata([g0, g0])
         self.settle_line.set_xdata([m.settling_time, m.settling_time])

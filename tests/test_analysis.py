@@ -30,7 +30,7 @@ def test_bandwidth_from_gains_interpolates_in_db_log_f():
     g = np.array([1.0, 1.0, 0.1])  # 0 dB, 0 dB, -20 dB: -3.01 dB at 10**(1 + 3.0103/20)
     assert analysis.bandwidth_from_gains(f, g) == pytest.approx(10 ** (1 + 3.0103 / 20),
                                                                 rel=1e-4)
-    assert math.isnan(analysis.bandwidth_from_gains(f, [1.0, 1.0, 0.9]))
+    assert analysis.bandwidth_from_gains(f, [1.0, 1.0, 0.9]) == math.inf
     with pytest.raises(ValueError, match="ascending"):
         analysis.bandwidth_from_gains([2.0, 1.0], [1.0, 1.0])
     with pytest.raises(ValueError, match="positive"):
@@ -42,8 +42,20 @@ def test_step_metrics_of_a_second_order_system():
     m = analysis.step_metrics(control.tf([wn**2], [1, 2 * zeta * wn, wn**2]))
     expected = 100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2))
     assert m.stable and m.overshoot == pytest.approx(expected, rel=1e-3)
-    assert m.final_value == pytest.approx(1.0)
+    assert m.final_value == pytest.approx(1.0, rel=1e-3)
     assert not analysis.step_metrics(control.tf([1], [1, -2])).stable
+    assert m.undershoot == 0.0 and m.steady_state_error == pytest.approx(0.0, abs=1e-3)
+
+
+def test_response_metrics_undershoot_and_settling():
+    t = np.linspace(0, 1, 1001)
+    y = 1 - np.exp(-10 * t) * (1 + 30 * t)  # dips below 0 first: a right-half-plane zero
+    m = analysis.response_metrics(t, y, 1.0, initial=0.0)
+    assert m.undershoot == pytest.approx(100 * (3 * np.exp(-2 / 3) - 1), rel=1e-3)  # t = 1/15
+    assert 0 < m.settling_time < 1 and m.overshoot == 0.0
+    with pytest.raises(ValueError, match="no step"):
+        analysis.response_metrics(t, np.zeros_like(t), 0.0, initial=0.0)
+    assert not analysis.response_metrics(t, np.full_like(t, np.nan)).stable
 
 
 def test_classify():

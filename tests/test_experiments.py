@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import scipy.optimize
 
+from handson_lab.analysis import response_metrics
 from handson_lab.controllers import PD, PI, lab_force_cascade, lab_velocity_pi
 from handson_lab.device import DEVICE, no_load_speed
 from handson_lab.experiments import (
     LAB_FREQUENCIES, bandwidth, bode_gains, classify, continuous_force, fit_sine, gain_limit,
-    sine_sweep, speed_test, step_metrics, step_test,
+    sine_sweep, speed_test, step_test,
 )
 from handson_lab.robot import Detached, Free, Robot
 
@@ -91,12 +92,13 @@ def test_bode_gains_uses_samples_50_to_199_of_each_trial_and_subtracts_the_bias(
 def test_bandwidth_interpolates_the_minus_3_db_crossing():
     f = np.array([1.0, 2.0, 4.0, 8.0])
     g = 10 ** (np.array([0.0, -1.0, -2.0, -4.0]) / 20)
-    bw = bandwidth(f, g)
+    bw = bandwidth(f, g, level_db=-3.0)
     assert bw.found
     assert bw.hz == pytest.approx(4.0 * 2 ** 0.5, rel=1e-9)   # half-way in log f
+    assert bandwidth(f, g).hz > bw.hz  # the default is half power, -3.01 dB
     assert not bandwidth(f, np.ones(4)).found
     assert math.isinf(bandwidth(f, np.ones(4)).hz)
-    assert bandwidth(f, g * 2, reference="first").hz == pytest.approx(bw.hz)
+    assert bandwidth(f, g * 2, reference="first", level_db=-3.0).hz == pytest.approx(bw.hz)
     # the original plots' 20*ln axis reaches "-3" much earlier (gain 0.861)
     assert bandwidth(f, g, scale="matlab_ln").hz < bw.hz
     with pytest.raises(ValueError, match="gains"):
@@ -112,13 +114,13 @@ def test_step_metrics_on_a_second_order_response():
     wd = wn * math.sqrt(1 - zeta ** 2)
     y = 2.0 * (1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta ** 2)
                                             * np.sin(wd * t)))
-    m = step_metrics(t, y, 2.0, initial=0.0)
-    assert m.overshoot_percent == pytest.approx(100 * math.exp(-zeta * math.pi
+    m = response_metrics(t, y, 2.0, initial=0.0)
+    assert m.overshoot == pytest.approx(100 * math.exp(-zeta * math.pi
                                                                / math.sqrt(1 - zeta ** 2)),
                                                 rel=1e-3)
     assert m.settling_time == pytest.approx(0.4, rel=0.15)   # ~4/(zeta*wn) for 2 %
     assert abs(m.steady_state_error) < 1e-6
-    m2 = step_metrics(t, 0.9 * y, 2.0, initial=0.0)
+    m2 = response_metrics(t, 0.9 * y, 2.0, initial=0.0)
     assert m2.steady_state_error == pytest.approx(0.2, rel=1e-3)
     assert math.isinf(m2.settling_time)
 
@@ -127,7 +129,7 @@ def test_step_test_prelab_pd_is_stable_and_overdamped():
     res = step_test(Robot(environment=Free()), PD(0.5, 1.3e-3), 2 * math.pi, duration=1.0)
     m, v = res.metrics[0], res.verdicts[0]
     assert v.status == "stable"
-    assert m.overshoot_percent < 5.0
+    assert m.overshoot < 5.0
     # friction leaves a small dead band: a few encoder counts at 0.5 V/rad
     assert abs(m.steady_state_error) < 10 * 2 * math.pi / 64
     assert res.y.shape == (1, 10000)
