@@ -1,42 +1,66 @@
-"""Slider redraw latency of Module 1's PD gain panel (rendering included).
+"""Slider redraw latency of Module 1's gain panels (rendering included). Bar: median <= 100 ms.
 
-Moves the Kp slider through 25 values from 0.01 to 2000 V/rad (the last ones past the stability
-limit, where the panel says "unstable") and times each move: the callback computes the closed
-loop of the full third-order motor model, updates the step and Bode views and renders them to
-PNG, as in the notebook. Bar: median <= 100 ms.
+1. The pre-lab PD panel: each move computes the closed loop of the full third-order motor model,
+   updates the step and Bode views and renders them to PNG. Kp moves through 25 values from
+   0.01 to 2000 V/rad, the last ones past the stability limit (the panel says "unstable").
+2. The lab panel: sliders over a 16 x 16 grid of PD gains whose step tests on the virtual robot
+   ran once, as one batch, as in the notebook; each move looks a result up and redraws the
+   response and voltage traces. 25 moves across the grid, chattering corners included.
 """
 
+import math
 import statistics
 import time
 
 import control
 import numpy as np
 
-from handson_lab import models
+from handson_lab import experiments, models, plots
+from handson_lab.controllers import PD
 from handson_lab.params import TABLE1
-from handson_lab.widgets import Gain, GainPanel
-
-G_full = models.rigid_motor_ss(TABLE1)
-
-
-def closed_loop(Kp, Kd):
-    return control.feedback(control.tf([Kd, Kp], [1]) * G_full, 1)
+from handson_lab.robot import Free, Robot
+from handson_lab.widgets import Gain, GainPanel, grid_panel
 
 
-def main(moves: int = 25) -> float:
-    panel = GainPanel({"Kp": Gain(1e-3, 3e3, 0.49, unit="V/rad", log=True),
-                       "Kd": Gain(1e-5, 1e-1, 1.34e-3, unit="V*s/rad", log=True)}, closed_loop)
+def timed_moves(panel, moves):
     times = []
-    for kp in np.logspace(-2, np.log10(2000), moves):
+    for name, value in moves:
         t0 = time.perf_counter()
-        panel.sliders["Kp"].value = float(kp)
+        panel.sliders[name].value = float(value)
         times.append(time.perf_counter() - t0)
-    med = statistics.median(times)
-    print(f"slider redraw ({moves} moves): median {med * 1e3:.0f} ms, "
+    return times
+
+
+def report(what, times):
+    print(f"{what} ({len(times)} moves): median {statistics.median(times) * 1e3:.0f} ms, "
           f"90th percentile {np.percentile(times, 90) * 1e3:.0f} ms, "
           f"max {max(times) * 1e3:.0f} ms (bar: median <= 100 ms)")
-    return med
+
+
+def prelab_panel():
+    G_full = models.rigid_motor_ss(TABLE1)
+    panel = GainPanel({"Kp": Gain(1e-3, 3e3, 0.49, unit="V/rad", log=True),
+                       "Kd": Gain(1e-5, 1e-1, 1.34e-3, unit="V*s/rad", log=True)},
+                      lambda Kp, Kd: control.feedback(control.tf([Kd, Kp], [1]) * G_full, 1))
+    return panel, [("Kp", kp) for kp in np.logspace(-2, np.log10(2000), 25)]
+
+
+def lab_panel():
+    kp_grid, kd_grid = np.geomspace(0.3, 300, 16), np.geomspace(1e-5, 1e-1, 16)
+    KP, KD = np.meshgrid(kp_grid, kd_grid, indexing="ij")
+    grid = experiments.step_test(Robot(environment=Free()), PD(KP.ravel(), KD.ravel()),
+                                 2 * math.pi, duration=0.3)
+    panel = grid_panel({"Kp": kp_grid, "Kd": kd_grid},
+                       lambda i, j: grid.trial(i * kd_grid.size + j),
+                       values={"Kp": 3.0, "Kd": 4.6e-3}, view=plots.TraceView())
+    rng = np.random.default_rng(0)
+    moves = [("Kp" if k % 2 else "Kd", (kp_grid if k % 2 else kd_grid)[rng.integers(16)])
+             for k in range(25)]
+    return panel, moves
 
 
 if __name__ == "__main__":
-    main()
+    for what, make in (("pre-lab PD panel", prelab_panel), ("lab PD panel (robot grid)",
+                                                            lab_panel)):
+        panel, moves = make()
+        report(what, timed_moves(panel, moves))

@@ -79,37 +79,56 @@ def poles(sys) -> np.ndarray:
     return np.asarray(_siso(sys).poles(), dtype=complex)
 
 
+def _origin_distance(sys, p):
+    """How far poles are from the stability boundary's "integrator" point: s = 0, or z = 1."""
+    return np.abs(p - 1.0) if sys.isdtime(strict=True) else np.abs(p)
+
+
+def _margin(sys, p):
+    """Signed distance inside the stable region: -Re(s), or 1 - |z| for sampled systems."""
+    return 1.0 - np.abs(p) if sys.isdtime(strict=True) else -p.real
+
+
 def is_stable(sys, *, margin: float = 0.0) -> bool:
-    """True if every pole has real part < -margin (asymptotic stability; a pole at 0 is not)."""
+    """True if every pole is strictly inside the stable region (left half plane, or the unit
+    disc for a sampled system) by more than ``margin``; an integrator is not stable."""
     p = poles(sys)
-    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
-    return bool(np.all(p.real < -margin - 1e-12 * scale))
+    scale = 1.0 if sys.isdtime(strict=True) else (max(1.0, float(np.max(np.abs(p))))
+                                                  if p.size else 1.0)
+    return bool(np.all(_margin(sys, p) > margin + 1e-12 * scale))
 
 
 def classify(sys) -> str:
-    """``"stable"``, ``"integrating"`` (one pole at the origin, the rest stable: a position
-    driven by a velocity) or ``"unstable"``."""
+    """``"stable"``, ``"integrating"`` (one integrator, the rest stable: a position driven by a
+    velocity) or ``"unstable"``. Works for continuous and sampled systems."""
     p = poles(sys)
-    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
-    at_origin = np.abs(p) < 1e-12 * scale
+    scale = 1.0 if sys.isdtime(strict=True) else (max(1.0, float(np.max(np.abs(p))))
+                                                  if p.size else 1.0)
+    at_origin = _origin_distance(sys, p) < 1e-12 * scale * (1e3 if sys.isdtime(strict=True)
+                                                            else 1.0)
     rest = p[~at_origin]
-    if not np.all(rest.real < -1e-12 * scale):
+    if not np.all(_margin(sys, rest) > 1e-12 * scale):
         return "unstable"
     n0 = int(np.count_nonzero(at_origin))
     return "stable" if n0 == 0 else "integrating" if n0 == 1 else "unstable"
 
 
 def response(sys, w) -> np.ndarray:
-    """Complex frequency response G(jw) at frequencies ``w`` (rad/s)."""
+    """Complex frequency response at frequencies ``w`` (rad/s): G(jw), or G(exp(jw*dt)) for a
+    sampled system."""
     w = np.atleast_1d(np.asarray(w, dtype=float))
-    return np.asarray(_siso(sys)(1j * w), dtype=complex).reshape(-1)
+    sys = _siso(sys)
+    x = np.exp(1j * w * sys.dt) if sys.isdtime(strict=True) else 1j * w
+    return np.asarray(sys(x), dtype=complex).reshape(-1)
 
 
 def dc_gain(sys) -> float:
-    """Gain at s = 0 (``inf`` for a system with an integrator)."""
+    """Gain at zero frequency (``inf`` for a system with an integrator)."""
+    if classify(sys) == "integrating":
+        return math.inf
     p = poles(sys)
     scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
-    if np.any(np.abs(p) < 1e-12 * scale):
+    if np.any(_origin_distance(sys, p) < 1e-12 * scale):
         return math.inf
     return float(np.real(response(sys, [0.0])[0]))
 
@@ -135,6 +154,8 @@ def bandwidth(sys, *, level_db: float = HALF_POWER_DB, w_max: float = 1e7) -> fl
     if not math.isfinite(g0) or g0 == 0:
         raise ValueError("bandwidth needs a finite, non-zero DC gain")
     target = g0 * 10 ** (level_db / 20.0)
+    if sys.isdtime(strict=True):
+        w_max = min(w_max, math.pi / sys.dt)  # up to the Nyquist frequency
     w = np.logspace(-3, math.log10(w_max), 2000)
     below = np.nonzero(_magnitude(sys, w) < target)[0]
     if below.size == 0:
@@ -353,8 +374,39 @@ def p_gain_limit(G) -> RootLocusCrossing:
     characteristic polynomial D + K N vanishes only if D(jw) / N(jw) is real and negative, which
     is a polynomial equation in w. This is independent of the Routh array in
     :func:`handson_lab.symbolic.routh_gain_limit`, so each can check the other.
+
+    A discrete-time ``G`` (``G.dt > 0``) is handled through the bilinear map: the limit is where
+    a closed-loop pole leaves the unit circle, and ``omega`` is the frequency (rad/s) of the
+    oscillation that then grows.
     """
     num, den = tf_coefficients(G)
+    if G.isdtime(strict=True):
+        # Sampled data: the bilinear map z = (1 + w)/(1 - w) takes the unit circle onto the
+        # imaginary axis, so the same crossing test applies in w; the crossing's w-plane
+        # frequency v corresponds to z = exp(j*2*atan(v)), i.e. 2*atan(v)/dt rad/s.
+        num, den = _bilinear(num, den)
+        crossing = _crossing(num, den)
+        omega = 2 * math.atan(crossing.omega) / G.dt if crossing.bounded else math.nan
+        return RootLocusCrossing(crossing.gain, omega)
+    return _crossing(num, den)
+
+
+def _bilinear(num, den):
+    """Coefficients in w of N((1+w)/(1-w)) and D((1+w)/(1-w)), both times (1-w)^n."""
+    n = max(len(num), len(den)) - 1
+    plus, minus = np.poly1d([1.0, 1.0]), np.poly1d([-1.0, 1.0])
+
+    def mapped(c):
+        out = np.poly1d([0.0])
+        for k, ck in enumerate(c[::-1]):  # ck multiplies z^k
+            # poly1d on the left: numpy scalar * poly1d would multiply coefficient arrays.
+            out = out + (plus**k * minus ** (n - k)) * float(ck)
+        return out.coeffs
+
+    return mapped(np.asarray(num, float)), mapped(np.asarray(den, float))
+
+
+def _crossing(num, den) -> RootLocusCrossing:
     N, D = np.poly1d(num), np.poly1d(den)
     # Im{D(jw) * conj(N(jw))} as a real polynomial in w.
     j = np.poly1d([1j, 0])

@@ -42,6 +42,19 @@ EXPECTED_KEYS: dict[str, tuple[str, ...]] = {
         "m1.G_reduced.num", "m1.G_reduced.den", "m1.G_reduced.poles",
         "m1.p.Kp_limit_full", "m1.p.Kp_limit_reduced",
         "m1.pd.Kp", "m1.pd.Kd", "m1.pd.bandwidth", "m1.pd.overshoot",
+        "m1.lab.Kp", "m1.lab.Kd", "m1.lab.Kp_limit", "m1.lab.bandwidth",
+    ),
+    "m2": (
+        "m2.k2", "m2.G_a.num", "m2.G_a.den", "m2.G_p.num", "m2.G_p.den",
+        "m2.collocated.Kp_limit", "m2.noncollocated.Kp_limit",
+        "m2.noncollocated.pd.zero", "m2.noncollocated.pd.K_limit",
+        "m2.force.G.num", "m2.force.G.den", "m2.force.Kp_limit",
+        "m2.lab.Kp_chatter", "m2.lab.position_Kp_limit",
+    ),
+    "m3": (
+        "m3.I", "m3.kfc", "m3.kfc_torsional", "m3.force.Kp_limit", "m3.limit_ratio",
+        "m3.lab.Kp_chatter_stiff", "m3.lab.Kp_chatter_compliant", "m3.lab.kfc_estimated",
+        "m3.lab.kfc_analytic",
     ),
 }
 

@@ -490,6 +490,15 @@ class StepResult:
         """The response, shape (trials, samples)."""
         return self.trace.signal(self.signal)
 
+    @property
+    def target(self) -> float:
+        """The step's size (the reference after the step)."""
+        return float(self.trace.reference[0, -1])
+
+    def trial(self, k: int) -> "StepResult":
+        """Trial ``k`` alone (for plotting one response of a batch)."""
+        return StepResult(self.trace.trial(k), self.signal, [self.metrics[k]], [self.verdicts[k]])
+
 
 _SIGNAL_RESOLUTION = {"theta_a_meas": "encoder", "force_meas": "force"}
 
@@ -937,3 +946,340 @@ def continuous_force(robot: Robot, controller=None, *, current: float | None = N
                          "add lower setpoints")
     f = float(np.interp(current, i_hold, f_hold))
     return ContinuousForce(f, current, sp, f_hold, i_hold)
+
+
+# ---------------------------------------------------------------------------------------------
+# Force-loop chatter search on the clamped handle (Modules 2 and 3)
+# ---------------------------------------------------------------------------------------------
+#: The flexure reading a force-loop controller can use, and its scale per radian of deflection
+#: (the gain's unit follows: V/N, V/(N*m), V/rad of pulley angle).
+_FLEXURE_READINGS = {"force": "kf/Lh (N/rad)", "torque": "kf (N*m/rad)", "deflection": "1"}
+
+
+def _reading_scale(p, measure: str) -> float:
+    if measure not in _FLEXURE_READINGS:
+        raise ValueError(f"measure must be one of {', '.join(map(repr, _FLEXURE_READINGS))} "
+                         f"(the flexure's reading), got {measure!r}")
+    return {"force": p.kf / p.Lh, "torque": p.kf, "deflection": 1.0}[measure]
+
+
+def _check_clamped(robot) -> None:
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
+    if not isinstance(robot.environment, Clamped):
+        raise ValueError("the force-loop chatter search runs with the handle clamped "
+                         f"(Robot(environment=Clamped())), got {robot.environment!r}")
+
+
+def _ki_ratio(ki_ratio) -> float:
+    if not (isinstance(ki_ratio, (int, float, np.integer, np.floating))
+            and math.isfinite(ki_ratio) and ki_ratio >= 0):
+        raise ValueError(f"ki_ratio must be a number >= 0 (1/s), got {ki_ratio!r}")
+    return float(ki_ratio)
+
+
+def voltage_ripple(t, voltage, *, window: float = 0.1, block: float = 0.005):
+    """The number behind :func:`classify`'s chatter verdict: the voltage's fast ripple, V RMS.
+
+    Over the final ``window`` seconds, the RMS of each ``block``'s deviation about its own mean
+    (anything faster than 1/``block``), averaged as an RMS over the blocks. A run is
+    "chattering" when this exceeds ``chatter_rms`` (and it is neither diverged nor saturated).
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times (s), uniform, 1-D.
+    voltage : array_like
+        Applied voltage (V): 1-D like ``t``, or 2-D ``(trials, samples)`` as in a
+        :class:`~handson_lab.robot.Trace`.
+    window, block : float
+        Seconds, as in :func:`classify`.
+
+    Returns
+    -------
+    float or ndarray
+        One value per trial (a float for a 1-D ``voltage``).
+    """
+    t = _finite_array(t, "t")
+    v = np.asarray(voltage, dtype=float)
+    if v.ndim not in (1, 2) or v.shape[-1] != t.size:
+        raise ValueError(f"voltage must be shaped ({t.size},) or (trials, {t.size}), "
+                         f"got {v.shape}")
+    if t.size < 4:
+        raise ValueError("need at least 4 samples")
+    dt = float(t[1] - t[0])
+    nblk = max(2, int(round(_positive(block, "block") / dt)))
+    nwin = max(nblk, int(round(_positive(window, "window") / dt)))
+    if nwin > t.size:
+        raise ValueError(f"the run is shorter than the final window ({window} s)")
+    nb = nwin // nblk
+    tail = v[..., -nwin:][..., : nb * nblk]
+    blocks = tail.reshape(tail.shape[:-1] + (nb, nblk))
+    level = np.sqrt(np.mean(blocks.std(axis=-1) ** 2, axis=-1))
+    return float(level) if v.ndim == 1 else level
+
+
+@dataclass
+class ChatterGain:
+    """Where a PI loop on the flexure's reading starts to chatter, the handle clamped.
+
+    Attributes
+    ----------
+    gain : float
+        The chatter gain: the smallest proportional gain that was not stable (median over the
+        seeds), in V per unit of the reading (V/N for ``measure="force"``).
+    last_stable : float
+        The largest stable gain below it (median over the seeds): the highest usable gain.
+    per_seed : ndarray
+        Each seed's chatter gain.
+    searches : list of GainLimit
+        The search of each seed: gains tried and their verdicts.
+    seeds : tuple of int
+    ki_ratio : float
+        ki/kp (1/s) of the PI; 0 for a plain P loop.
+    measure : str
+        The reading fed back (``"force"``, ``"torque"`` or ``"deflection"``).
+    reference : float
+        The step the trials took (in the reading's unit).
+    kf, Lh, Km, R : float
+        The pivot's stiffness (N*m/rad) and the lever (m), motor constant (N*m/A) and
+        resistance (Ohm) of the robot searched: what the unit conversions need.
+    """
+
+    gain: float
+    last_stable: float
+    per_seed: np.ndarray
+    searches: list[GainLimit]
+    seeds: tuple[int, ...]
+    ki_ratio: float
+    measure: str
+    reference: float
+    kf: float
+    Lh: float
+    Km: float
+    R: float
+
+    @property
+    def gains(self) -> np.ndarray:
+        """The gains tried in the first seed's search (ascending)."""
+        return self.searches[0].gains
+
+    @property
+    def verdicts(self) -> list[Verdict]:
+        """The first seed's verdicts, one per gain in :attr:`gains`."""
+        return self.searches[0].verdicts
+
+    @property
+    def resolution(self) -> float:
+        """How finely the searches bracket the limit: the largest limit/last_stable - 1."""
+        return float(max(s.limit / s.last_stable for s in self.searches) - 1.0)
+
+    @property
+    def spread(self) -> float:
+        """Seed-to-seed spread of the chatter gain: max/min - 1 (0 for one seed)."""
+        return float(self.per_seed.max() / self.per_seed.min() - 1.0)
+
+    def torque_gain(self, gain: float | None = None) -> float:
+        """A force-loop gain (V/N; default :attr:`gain`) as motor torque per sensed torque.
+
+        One volt gives at most Km/R of motor torque (the stall torque; the back-EMF is part of
+        the plant), and a force error of 1 N at the handle is a torque error of Lh at the
+        pivot: K [N*m/(N*m)] = K [V/N] * (Km/R) / Lh, the unit of the pre-lab's limits.
+        """
+        if self.measure != "force":
+            raise ValueError("torque_gain converts a force-loop gain (measure='force')")
+        g = self.gain if gain is None else float(gain)
+        return g * self.Km / (self.R * self.Lh)
+
+
+def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
+                       measure: str = "force", reference: float = 1.0, duration: float = 0.4,
+                       refine: int = 12, seeds: Sequence[int] = (0,),
+                       **classify_kw) -> ChatterGain:
+    """Find, by experiment, the force-loop gain at which contact chatters (handle clamped).
+
+    The lab's explicit force controller is a PI on the flexure's force estimate driving the
+    motor voltage, ``V = kp*(F_ref - F) + ki*integral(F_ref - F)`` with ``ki = ki_ratio*kp``.
+    For each seed of the sensor noise, :func:`gain_limit` runs every gain of ``kp_grid`` as one
+    trial of a batch (a step of the reference to ``reference`` at t = 0, ``duration`` seconds,
+    judged by :func:`classify`: diverged, saturated, or a voltage ripple above ``chatter_rms``
+    = 1 V RMS), then refines between the last stable gain and the first that was not.
+
+    Parameters
+    ----------
+    robot : Robot
+        With the handle clamped (:class:`~handson_lab.robot.Clamped`); its ``params.kf`` is the
+        pivot, and the robot's force estimate uses that stiffness.
+    kp_grid : array_like
+        Proportional gains to try (> 0), in V per unit of the reading (V/N for force).
+    ki_ratio : float
+        ki/kp in 1/s (>= 0; 0 is a P loop).
+    measure : str
+        ``"force"`` (N, default), ``"torque"`` (N*m) or ``"deflection"`` (rad: with the handle
+        clamped the flexure's deflection is the pulley's angle, so this is a position loop on
+        the link angle, gain in V/rad of pulley angle).
+    reference : float
+        The step, in the reading's unit.
+    duration : float
+        Seconds per trial.
+    refine : int
+        Gains added, per seed, between the last stable gain and the limit.
+    seeds : sequence of int
+        Sensor-noise seeds; the result's :attr:`~ChatterGain.gain` is the median over them.
+    **classify_kw :
+        Passed to :func:`classify` (``chatter_rms``, ``window``, ...).
+
+    Returns
+    -------
+    ChatterGain
+
+    Raises
+    ------
+    ValueError
+        If the robot's handle is not clamped, or if, for some seed, the smallest gain already
+        chatters or no gain of the grid does (the grid does not bracket the limit).
+    """
+    from .controllers import PI
+
+    _check_clamped(robot)
+    ki_ratio = _ki_ratio(ki_ratio)
+    _reading_scale(robot.params, measure)
+    if not (isinstance(reference, (int, float)) and math.isfinite(reference) and reference):
+        raise ValueError(f"reference must be a nonzero number, got {reference!r}")
+    seeds = tuple(seeds)
+    if not seeds or not all(isinstance(s, (int, np.integer)) for s in seeds):
+        raise ValueError(f"seeds must be a non-empty sequence of integers, got {seeds!r}")
+
+    def make(k):
+        return PI(k, ki_ratio * k, measure)
+
+    searches = []
+    for s in seeds:
+        gl = gain_limit(robot, make, kp_grid, reference=float(reference), duration=duration,
+                        refine=refine, seed=int(s), **classify_kw)
+        if not math.isfinite(gl.limit):
+            raise ValueError(f"no gain up to {gl.gains[-1]:.4g} chattered (seed {s}); "
+                             "extend kp_grid upwards")
+        if not math.isfinite(gl.last_stable):
+            raise ValueError(f"the smallest gain {gl.gains[0]:.4g} already chatters "
+                             f"(seed {s}: {gl.verdicts[0].detail}); extend kp_grid downwards")
+        searches.append(gl)
+    per_seed = np.array([gl.limit for gl in searches])
+    last = np.array([gl.last_stable for gl in searches])
+    p = robot.params
+    return ChatterGain(float(np.median(per_seed)), float(np.median(last)), per_seed, searches,
+                       seeds, ki_ratio, measure, float(reference), float(p.kf), float(p.Lh),
+                       float(p.Km), float(p.R))
+
+
+def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str) -> np.ndarray:
+    """Closed-loop transition matrix of the linear sampled-data PI loop on the flexure reading.
+
+    State ``[x, I, u_prev]``: the plant's state (ZOH-exact discretization), the integrator of
+    the error and, with the computation delay on, the voltage computed one sample earlier.
+    """
+    plant = robot.plant
+    Ad, Bd = robot.discrete
+    ts = robot.sample_time
+    c = _reading_scale(robot.params, measure) * plant.c_deflection   # reading = c @ x
+    b = Bd[:, 0]                                                        # volts in
+    nx = Ad.shape[0]
+    delay = robot.nonideal.computation_delay
+    n = nx + 1 + (1 if delay else 0)
+    u = np.zeros(n)                       # u = kp*(0 - c x) + ki*I
+    u[:nx] = -kp * c
+    u[nx] = ki_ratio * kp
+    M = np.zeros((n, n))
+    M[:nx, :nx] = Ad
+    if delay:
+        M[:nx, nx + 1] = b
+        M[nx + 1, :] = u
+    else:
+        M[:nx, :] += np.outer(b, u)
+    M[nx, :nx] -= ts * c                  # I[k+1] = I[k] + ts*(0 - c x)
+    M[nx, nx] += 1.0
+    return M
+
+
+def sampled_data_limit(robot: Robot, ki_ratio: float = 10.0, *, measure: str = "force",
+                       gain_range: tuple[float, float] = (1e-3, 1e9)
+                       ) -> analysis.RootLocusCrossing:
+    """The linear sampled-data prediction of the force loop's stability limit, handle clamped.
+
+    The loop of :func:`force_chatter_gain` with its nonlinear parts left out (saturation,
+    quantization, noise, friction): the robot's linear plant discretized exactly for the
+    amplifier's zero-order hold, the PI's forward-Euler integrator and, if the robot has it,
+    the one-sample computation delay. Whether the drive train's mode and the inductance are
+    modelled follows ``robot.nonideal`` (as in the simulation). The limit is the smallest
+    proportional gain at which an eigenvalue of the closed loop's transition matrix reaches
+    the unit circle (scanned on a log grid over ``gain_range``, then solved to 1e-9).
+
+    Returns
+    -------
+    handson_lab.analysis.RootLocusCrossing
+        ``gain`` in V per unit of the reading (V/N for force; ``inf`` if stable over the whole
+        range); ``omega`` the frequency (rad/s) of the oscillation that then grows (the angle
+        of the critical eigenvalue over the sample time).
+    """
+    import scipy.optimize
+
+    _check_clamped(robot)
+    ki_ratio = _ki_ratio(ki_ratio)
+    _reading_scale(robot.params, measure)
+    lo, hi = (_positive(g, "gain_range") for g in gain_range)
+    if not lo < hi:
+        raise ValueError(f"gain_range must be (low, high) with low < high, got {gain_range!r}")
+
+    def excess(k):
+        return float(np.max(np.abs(np.linalg.eigvals(
+            _flexure_loop_matrix(robot, k, ki_ratio, measure))))) - 1.0
+
+    grid = np.geomspace(lo, hi, 241)
+    ex = np.array([excess(k) for k in grid])
+    if ex[0] >= 0:
+        raise ValueError(f"the loop is already unstable at the lowest gain {lo:g}; "
+                         "lower gain_range")
+    bad = np.flatnonzero(ex >= 0)
+    if bad.size == 0:
+        return analysis.RootLocusCrossing(math.inf, math.nan)
+    k = int(bad[0])
+    gain = scipy.optimize.brentq(excess, grid[k - 1], grid[k], xtol=1e-12, rtol=1e-9)
+    ev = np.linalg.eigvals(_flexure_loop_matrix(robot, gain * (1 + 1e-9), ki_ratio, measure))
+    z = ev[np.argmax(np.abs(ev))]
+    return analysis.RootLocusCrossing(float(gain),
+                                      float(abs(np.angle(z)) / robot.sample_time))
+
+
+def noise_limited_gain(robot: Robot, *, measure: str = "force", chatter_rms: float = 1.0
+                       ) -> float:
+    """The gain at which the flexure reading's noise alone makes ``chatter_rms`` of ripple.
+
+    Far below its dynamic limit the loop hardly reacts at the noise's frequencies, so the
+    proportional gain passes the reading's sample-to-sample noise straight to the amplifier:
+    ripple ~ kp * sigma. The reading's noise is the Hall sensor's (``sigma_defl``, rad) plus
+    its resolution ``q_defl``, whose rounding error the noise dithers into a nearly uniform
+    error of variance q^2/12: sigma = scale * sqrt(sigma_defl^2 + q_defl^2/12), scale = kf/Lh
+    for a force reading. Each term counts only if its non-ideality is switched on.
+
+    Returns
+    -------
+    float
+        ``chatter_rms / sigma`` in V per unit of the reading (V/N for force); ``inf`` with
+        neither noise nor quantization.
+    """
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
+    p = robot.params
+    scale = _reading_scale(p, measure)
+    var = 0.0
+    if robot.nonideal.sensor_noise:
+        var += p.sigma_defl ** 2
+    if robot.nonideal.force_quantization:
+        var += p.q_defl ** 2 / 12.0
+    if var == 0.0:
+        return math.inf
+    return _positive(chatter_rms, "chatter_rms") / (scale * math.sqrt(var))
+
+
+__all__ += ["voltage_ripple", "ChatterGain", "force_chatter_gain", "sampled_data_limit",
+            "noise_limited_gain"]

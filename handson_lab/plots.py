@@ -20,7 +20,7 @@ from . import analysis
 from .checks import frequency_grid
 
 __all__ = ["bode_plot", "gain_plot", "step_plot", "root_locus_plot", "mark_unstable",
-           "LoopView"]
+           "LoopView", "TraceView"]
 
 _UNSTABLE_STYLE = dict(color="tab:red", fontsize=16, fontweight="bold", ha="center",
                        va="center")
@@ -165,7 +165,8 @@ def gain_plot(freq, gains, labels=None, *, freq_unit: str = "Hz", mark_bandwidth
                 ax.axvline(fb, color=c, ls=":", lw=1)
                 ax.plot([fb], [lvl], "o", color=c, ms=5)
                 ax.annotate(f"bandwidth {fb:.3g} {freq_unit}", (fb, lvl),
-                            textcoords="offset points", xytext=(6, 6), color=c, fontsize=9)
+                            textcoords="offset points", xytext=(6, 6 + 12 * k), color=c,
+                            fontsize=9)
     ax.set_xlabel(f"frequency ({freq_unit})")
     ax.set_ylabel(gain_label)
     ax.grid(True, which="both", alpha=0.3)
@@ -368,4 +369,60 @@ class LoopView:
         top = float(np.max(mag_db))
         self.ax_bode.set_ylim(max(float(np.min(mag_db)), top - 120) - 5, top + 5)
         self.bode_title.set_text(f"bandwidth {_fmt_freq(w_b)}")
+        return self.fig
+
+
+class TraceView:
+    """A step test on the (virtual) robot, redrawn in place: the response over its target and
+    settling band, and the voltage the controller commanded against the supply limit.
+
+    :meth:`update` takes a one-trial :class:`handson_lab.experiments.StepResult` (use
+    ``result.trial(k)`` for one of a batch). A run classified as not stable says so in red.
+    """
+
+    def __init__(self, *, ylabel: str = "θa (rad, motor)", v_max: float = 24.0,
+                 figsize=(10.0, 3.4)):
+        self.fig = Figure(figsize=figsize)
+        self.fig.subplots_adjust(left=0.07, right=0.98, bottom=0.16, top=0.86, wspace=0.22)
+        self.ax_y, self.ax_v = self.fig.subplots(1, 2, sharex=True)
+        (self.y_line,) = self.ax_y.plot([], [], color="tab:blue", lw=1.2)
+        self.target_line = self.ax_y.axhline(0.0, color="0.4", ls="--", lw=0.8)
+        self.band = [self.ax_y.axhline(0.0, color="0.6", ls=":", lw=0.8) for _ in range(2)]
+        (self.v_line,) = self.ax_v.plot([], [], color="tab:orange", lw=0.8)
+        for sign in (1, -1):
+            self.ax_v.axhline(sign * v_max, color="tab:red", ls="--", lw=0.8)
+        self.ax_v.set_ylim(-1.15 * v_max, 1.15 * v_max)
+        self.ax_y.set_xlabel("time (s)")
+        self.ax_v.set_xlabel("time (s)")
+        self.ax_y.set_ylabel(ylabel)
+        self.ax_v.set_ylabel("voltage command (V)")
+        for ax in (self.ax_y, self.ax_v):
+            ax.grid(True, alpha=0.3)
+        self.title_y = self.ax_y.set_title("", fontsize=9)
+        self.warn = self.ax_y.text(0.5, 0.5, "", transform=self.ax_y.transAxes,
+                                   **_UNSTABLE_STYLE)
+
+    def update(self, result, label: str = "") -> Figure:
+        """Show trial 0 of ``result``; returns the figure."""
+        t, y = result.t, result.y[0]
+        u = result.trace.command[0]
+        m, verdict = result.metrics[0], result.verdicts[0]
+        target = result.target
+        self.y_line.set_data(t, y)
+        self.v_line.set_data(t, u)
+        self.target_line.set_ydata([target, target])
+        for line, sign in zip(self.band, (1, -1)):
+            line.set_ydata([target + sign * m.band] * 2)
+        self.ax_y.set_xlim(t[0], t[-1])
+        lo, hi = min(0.0, float(np.min(y))), max(float(np.max(y)), target)
+        span = (hi - lo) or 1.0
+        self.ax_y.set_ylim(lo - 0.05 * span, hi + 0.1 * span)
+        if verdict.unstable:
+            self.warn.set_text(verdict.status)
+            self.title_y.set_text(f"{label}\n{verdict.status} from t = {verdict.time:.3g} s")
+        else:
+            self.warn.set_text("")
+            self.title_y.set_text(f"{label}\novershoot {m.overshoot:.1f} %, rise "
+                                  f"{m.rise_time * 1e3:.3g} ms, settling "
+                                  f"{m.settling_time * 1e3:.3g} ms")
         return self.fig

@@ -674,6 +674,15 @@ class Trace:
         """Boolean per trial: did it diverge?"""
         return np.isfinite(self.diverged_at)
 
+    def trial(self, k: int) -> "Trace":
+        """The trace of trial ``k`` alone (signal arrays keep their 2-D shape, one row)."""
+        if not -self.n_trials <= k < self.n_trials:
+            raise IndexError(f"trial {k} of {self.n_trials}")
+        rows = slice(k, k + 1) if k >= 0 else slice(k, k + 1 or None)
+        return dataclasses.replace(self, **{
+            f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)
+            if f.name in TRACE_SIGNALS or f.name == "diverged_at"})
+
     def signal(self, name: str) -> np.ndarray:
         """A logged signal by name (``"force_meas"``, ``"velocity_meas"``, ...)."""
         aliases = {"velocity": "velocity_meas", "measured_force": "force_meas"}

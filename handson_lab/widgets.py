@@ -27,11 +27,12 @@ from typing import Callable, Mapping, Sequence
 
 import control
 import ipywidgets as W
+import numpy as np
 from matplotlib.figure import Figure
 
 from .plots import LoopView
 
-__all__ = ["Gain", "GainPanel", "gain_panel", "is_headless", "render_png"]
+__all__ = ["Gain", "GainPanel", "gain_panel", "grid_panel", "is_headless", "render_png"]
 
 
 def is_headless() -> bool:
@@ -102,6 +103,10 @@ class GainPanel:
         Resolution of the rendered images (lower is faster).
     ylabel : str
         Label of the step response's axis, when ``draw`` returns a system.
+    view : object, optional
+        Something with ``update(result, label) -> Figure`` that redraws a persistent figure
+        from what ``draw`` returns (e.g. :class:`handson_lab.plots.TraceView` for robot step
+        tests); by default a system goes to a :class:`~handson_lab.plots.LoopView`.
 
     Attributes
     ----------
@@ -111,7 +116,7 @@ class GainPanel:
 
     def __init__(self, gains: Mapping[str, Gain | tuple], draw: Callable[..., Figure |
                  Sequence[Figure]], *, dpi: int = 72, continuous_update: bool = True,
-                 ylabel: str = "output / reference"):
+                 ylabel: str = "output / reference", view=None):
         if not callable(draw):
             raise TypeError(f"draw must be a function of the gains, got {draw!r}")
         if not gains:
@@ -120,7 +125,7 @@ class GainPanel:
         self.draw = draw
         self.dpi = dpi
         self.ylabel = ylabel
-        self._view: LoopView | None = None
+        self._view = view
         self.sliders = {name: self._slider(name, g, continuous_update)
                         for name, g in self.gains.items()}
         self.images: list[W.Image] = []
@@ -179,9 +184,9 @@ class GainPanel:
                                   + "".join(traceback.format_exception_only(type(exc), exc))
                                   + "</pre>")
             return self.pngs
-        if isinstance(figs, control.LTI):
-            if self._view is None:
-                self._view = LoopView(ylabel=self.ylabel)
+        if isinstance(figs, control.LTI) and self._view is None:
+            self._view = LoopView(ylabel=self.ylabel)
+        if self._view is not None:
             self.pngs = [render_png(self._view.update(figs, self._label()), self.dpi)]
         else:
             figs = [figs] if isinstance(figs, Figure) else list(figs)
@@ -213,3 +218,50 @@ class GainPanel:
 def gain_panel(gains: Mapping[str, Gain | tuple], draw: Callable, **kwargs) -> GainPanel:
     """Make a :class:`GainPanel`; end a cell with it to show it."""
     return GainPanel(gains, draw, **kwargs)
+
+
+def grid_panel(grids: Mapping[str, Sequence[float]], result_at: Callable, *,
+               values: Mapping[str, float] | None = None, units: Mapping[str, str] | None = None,
+               view=None, **kwargs) -> GainPanel:
+    """Sliders over precomputed results: one notch per point of geometric gain grids.
+
+    When each result is expensive (a robot experiment), run the whole grid once, as one batch,
+    and let the sliders only look results up: a move then costs a redraw, nothing more.
+
+    Parameters
+    ----------
+    grids : mapping of name -> ascending geometric grid of gains (> 0)
+    result_at : callable
+        ``result_at(i, j, ...)``, one index per grid in order, returns what ``view`` shows.
+    values : mapping, optional
+        Starting gains (snapped to the nearest grid point); default the grids' middles.
+    units : mapping, optional
+        Units shown beside the slider names.
+    view : object
+        ``update(result, label) -> Figure`` (for example :class:`handson_lab.plots.TraceView`).
+    """
+    arrays = {}
+    for name, g in grids.items():
+        a = np.asarray(g, dtype=float)
+        ratios = a[1:] / a[:-1] if a.size > 1 else np.array([])
+        if a.ndim != 1 or a.size < 2 or np.any(a <= 0) or not np.allclose(ratios, ratios[0],
+                                                                          rtol=1e-9):
+            raise ValueError(f"grid {name!r} must be a geometric sequence of positive gains "
+                             "(numpy.geomspace)")
+        arrays[name] = a
+    units = units or {}
+    values = dict(values or {})
+
+    def nearest(name, v):
+        return int(np.argmin(np.abs(np.log(arrays[name]) - math.log(v))))
+
+    gains = {}
+    for name, a in arrays.items():
+        start = a[nearest(name, values[name])] if name in values else a[a.size // 2]
+        gains[name] = Gain(float(a[0]), float(a[-1]), float(start), unit=units.get(name, ""),
+                           log=True, step=float(np.log10(a[1] / a[0])))
+
+    def draw(**v):
+        return result_at(*(nearest(name, v[name]) for name in arrays))
+
+    return GainPanel(gains, draw, view=view, **kwargs)

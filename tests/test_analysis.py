@@ -83,3 +83,26 @@ def test_motor_limit_from_state_space():
 def test_state_space_conversion_trims_round_off():
     num, den = analysis.tf_coefficients(models.rigid_motor_ss(TABLE1))
     assert len(num) == 1 and len(den) == 4
+
+
+def test_p_gain_limit_of_a_sampled_loop():
+    # z-domain integrator with a one-sample delay: 1 + K*T/(z*(z-1)) = 0 -> z^2 - z + K*T = 0,
+    # whose roots reach the unit circle (|z|^2 = K*T) at K*T = 1, with z = exp(+-j*pi/3).
+    T = 0.01
+    G = control.tf([T], [1, -1, 0], T)
+    c = analysis.p_gain_limit(G)
+    assert c.gain * T == pytest.approx(1.0, rel=1e-9)
+    assert c.omega * T == pytest.approx(math.pi / 3, rel=1e-9)
+
+
+def test_sampled_systems_use_the_unit_circle():
+    T = 0.001
+    stable = control.tf([0.1], [1, -0.9], T)  # pole at z = 0.9, DC gain 1
+    assert analysis.is_stable(stable) and analysis.classify(stable) == "stable"
+    assert analysis.dc_gain(stable) == pytest.approx(1.0)
+    assert not analysis.is_stable(control.tf([1], [1, -1.1], T))
+    assert analysis.classify(control.tf([T], [1, -1], T)) == "integrating"
+    # first-order hold-equivalent of a/(s+a): bandwidth close to a for a << pi/T
+    a = 10.0
+    Gz = control.c2d(control.tf([a], [1, a]), T, "zoh")
+    assert analysis.bandwidth(Gz) == pytest.approx(a, rel=1e-3)

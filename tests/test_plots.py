@@ -91,3 +91,18 @@ def test_loop_view_updates_in_place_and_says_unstable():
     fig2 = view.update(control.tf([1.0], [1, -1]), "bad")
     assert fig2 is fig and [t.get_text() for t in view.warn] == ["unstable", "unstable"]
     assert not view.step_line.get_visible()
+
+
+def test_trace_view_shows_a_robot_step_and_says_when_it_chatters():
+    from handson_lab.controllers import PD
+    from handson_lab.experiments import step_test
+    from handson_lab.robot import Free, Robot
+
+    r = step_test(Robot(environment=Free()), PD([3.0, 300.0], [4.6e-3, 1e-3]), 2 * math.pi,
+                  duration=0.2)
+    view = plots.TraceView()
+    view.update(r.trial(0), "good")
+    assert "overshoot" in view.title_y.get_text() and view.warn.get_text() == ""
+    np.testing.assert_array_equal(view.y_line.get_ydata(), r.y[0])
+    view.update(r.trial(1), "too much gain")
+    assert view.warn.get_text() == r.verdicts[1].status != "stable"

@@ -376,3 +376,16 @@ def test_plant_matches_drivetrain_figure3_model():
     ref = np.array([(theirs.C @ np.linalg.solve(1j * wk * np.eye(4) - theirs.A, theirs.B))[0, 0]
                     for wk in w]) * p.Km / p.R          # T_act = (Km/R) V when L = 0
     np.testing.assert_allclose(mine, ref, rtol=1e-9)
+
+
+def test_trace_trial_selects_one_row():
+    from handson_lab.controllers import PD
+    from handson_lab.robot import Free, Robot, simulate
+
+    tr = simulate(Robot(environment=Free()), PD([1.0, 2.0], 1e-3), 1.0, 0.01)
+    one = tr.trial(1)
+    assert one.n_trials == 1 and one.theta_a.shape == (1, tr.theta_a.shape[1])
+    np.testing.assert_array_equal(one.command[0], tr.command[1])
+    np.testing.assert_array_equal(tr.trial(-1).voltage, tr.trial(1).voltage)
+    with pytest.raises(IndexError):
+        tr.trial(2)

@@ -76,3 +76,40 @@ def test_bad_panel_arguments():
     panel = GainPanel({"Kp": (0.1, 1, 0.5), "Kd": (0, 0.01, 0.001)}, closed_loop)
     with pytest.raises(KeyError, match="Kx"):
         panel.set(Kx=1)
+
+
+def test_panel_with_a_custom_view_redraws_in_place():
+    class Recorder:
+        def __init__(self):
+            self.fig, self.seen = Figure(), []
+
+        def update(self, result, label):
+            self.seen.append((result, label))
+            return self.fig
+
+    view = Recorder()
+    panel = GainPanel({"k": Gain(1, 10, 2, unit="V")}, lambda k: k * 10, view=view)
+    panel.set(k=4)
+    assert [r for r, _ in view.seen] == [20.0, 40.0]
+    assert view.seen[-1][1] == "k = 4 V" and len(panel.pngs) == 1
+
+
+def test_grid_panel_snaps_to_the_grid_and_looks_results_up():
+    import numpy as np
+
+    from handson_lab.widgets import grid_panel
+
+    a, b = np.geomspace(1, 100, 5), np.geomspace(0.1, 10, 3)
+    seen = []
+
+    class View:
+        def update(self, result, label):
+            seen.append(result)
+            return Figure()
+
+    panel = grid_panel({"a": a, "b": b}, lambda i, j: (i, j), values={"a": 12.0}, view=View())
+    assert seen[-1] == (2, 1)  # 12 -> the grid's 10; b defaults to its middle
+    panel.set(a=100.0, b=0.1)
+    assert seen[-1] == (4, 0)
+    with pytest.raises(ValueError, match="geometric"):
+        grid_panel({"a": [1, 2, 5]}, lambda i: i, view=View())
