@@ -23,6 +23,19 @@ or above 12 Hz and a crossing cannot be read beyond the last frequency measured.
 The force figures are measured on :data:`handson_lab.device.PAPER_DEVICE` (the paper's flexure,
 kf = 4 N*m/rad), on which the paper measured them; :func:`reproduce_specs` takes any parameter
 set, so a notebook can show what the handout's kf = 5 N*m/rad gives.
+
+How much each agreement proves (:attr:`SpecCheck.basis`): the figures are not independent
+predictions. The force PI gains were chosen to give the small-force bandwidth; one fitted
+parameter, the viscous damping ``bm``, then sets the top speed, the large-force bandwidth and the
+velocity bandwidth together; the continuous force holds by construction, because ``i_cont`` is
+defined from it. What the calibration does show is that one parameter set, under one controller
+per test, reproduces all five at once, and that the large-force drop comes from saturation (with
+the voltage limit off the 4 N sweep gives the 1 N bandwidth). Two figures are fragile: the
+velocity loop's linear closed-loop gain sits flat near 0.83 (a P-dominated PI), so its -3 dB
+crossing exists only because the 10 rad/s sine runs into the voltage limit (at 1 or 5 rad/s
+there is none; at the original's 15 rad/s it falls to about 9 Hz); and the small-force gain curve
+runs near 0.707 from 12 to 20 Hz, so its crossing moves by Hertz with small changes of gain,
+stiffness or noise seed.
 """
 
 from __future__ import annotations
@@ -35,8 +48,17 @@ from .experiments import continuous_force, sine_sweep, speed_test
 from .params import ParameterSet
 from .robot import Clamped, Detached, Robot
 
-__all__ = ["SpecCheck", "PUBLISHED", "CALIBRATION_FREQUENCIES", "VELOCITY_AMPLITUDE",
+__all__ = ["SpecCheck", "PUBLISHED", "BASIS", "CALIBRATION_FREQUENCIES", "VELOCITY_AMPLITUDE",
            "FORCE_AMPLITUDES", "reproduce_specs"]
+
+#: What each agreement rests on (see the module docstring).
+BASIS = {
+    "velocity bandwidth": "slew-limited: fitted through bm, exists only at a saturating amplitude",
+    "small force bandwidth": "fitted: the force PI gains were chosen for it",
+    "large force bandwidth": "fitted through bm; the drop from small is the voltage limit's",
+    "nominal speed": "fitted: bm and tau_c set the top speed",
+    "continuous force": "by construction: i_cont is defined from it",
+}
 
 #: The published figures (device-facts.md, the paper's Table II).
 PUBLISHED = {
@@ -66,12 +88,17 @@ class SpecCheck:
     ----------
     name, unit : str
     published, virtual : float
+    basis : str
+        What the agreement rests on: "fitted" (a parameter was chosen to match it), "by
+        construction" (it cannot come out otherwise) or "slew-limited" (it exists only because
+        the test saturates); see the module docstring.
     """
 
     name: str
     unit: str
     published: float
     virtual: float
+    basis: str = ""
 
     @property
     def error(self) -> float:
@@ -80,7 +107,7 @@ class SpecCheck:
 
     def __str__(self):
         return (f"{self.name:22s} published {self.published:6.1f} {self.unit:3s}  virtual "
-                f"{self.virtual:6.1f} {self.unit:3s}  ({100 * self.error:+.0f} %)")
+                f"{self.virtual:6.1f} {self.unit:3s}  ({100 * self.error:+.0f} %, {self.basis})")
 
 
 def reproduce_specs(params: ParameterSet = PAPER_DEVICE, *, seed: int = 0) -> list[SpecCheck]:
@@ -112,4 +139,5 @@ def reproduce_specs(params: ParameterSet = PAPER_DEVICE, *, seed: int = 0) -> li
         "nominal speed": speed_test(Robot(params)).rpm,
         "continuous force": continuous_force(Robot(params)).force,
     }
-    return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k])) for k in PUBLISHED]
+    return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k]), BASIS[k])
+            for k in PUBLISHED]

@@ -99,9 +99,10 @@ _EXTRA = (
         source="chosen; with bm it sets the top speed",
         reading="0.5 mN*m is the torque of about 31 mA of motor current: the motor's own brush "
                 "and bearing friction plus the low-speed losses of the planetary gearhead and "
-                "the preloaded friction drive; kept small so that Module 1's PD loop at the "
-                "pre-lab gains (0.5 V/rad) is left with a dead band of only ~7 encoder counts. "
-                "Lumped at the rotor rather than the gearhead node because the rotor's inertia "
+                "the preloaded friction drive, kept small. The model has no stiction: inside "
+                "the creep band it is a viscous term (tau_c/omega_s), so a PD loop settles "
+                "without a friction dead band; the steady error a student sees comes from the "
+                "encoder's counts. Lumped at the rotor rather than the gearhead node because the rotor's inertia "
                 "is 26 times the gear node's, so the explicit per-step friction update stays "
                 "stable with a 26 times narrower creep band (see omega_s)"),
     Parameter(

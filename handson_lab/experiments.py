@@ -383,8 +383,13 @@ def classify(t, command, voltage=None, *, v_max: float = 24.0, diverged_at: floa
 
     Sensor noise and quantization make the voltage ripple grow with the gain, so this criterion
     finds the *practical* limit the original lab meant ("chatter is observed"), which the paper
-    attributes partly to sensor noise; switch ``sensor_noise`` and the quantizations off
-    (:class:`~handson_lab.robot.Nonidealities`) to find the limit of the dynamics alone.
+    attributes partly to sensor noise. Know what that means: for a force loop on the flexure's
+    noisy reading the ripple is mostly amplified noise, so the "chatter" gain there is close to
+    ``chatter_rms`` over the noise the gain amplifies, far below where the loop's dynamics go
+    unstable; and a slow oscillation (below about 50 Hz) shows little ripple within 5 ms blocks.
+    To find the limit of the dynamics alone, switch ``sensor_noise``, the quantizations *and*
+    ``friction`` off (:class:`~handson_lab.robot.Nonidealities`; the friction model's creep
+    band adds damping).
 
     Parameters
     ----------
@@ -951,12 +956,13 @@ def continuous_force(robot: Robot, controller=None, *, current: float | None = N
 # ---------------------------------------------------------------------------------------------
 # Force-loop chatter search on the clamped handle (Modules 2 and 3)
 # ---------------------------------------------------------------------------------------------
-#: The flexure reading a force-loop controller can use, and its scale per radian of deflection
-#: (the gain's unit follows: V/N, V/(N*m), V/rad of pulley angle).
-_FLEXURE_READINGS = {"force": "kf/Lh (N/rad)", "torque": "kf (N*m/rad)", "deflection": "1"}
+#: The flexure readings a force-loop controller can use (measurements of the robot).
+_FLEXURE_READINGS = ("force", "torque", "deflection")
 
 
 def _reading_scale(p, measure: str) -> float:
+    """Reading per radian of deflection: kf/Lh (N/rad), kf (N*m/rad) or 1; the gain's unit
+    follows (V/N, V/(N*m), V per rad of pulley angle)."""
     if measure not in _FLEXURE_READINGS:
         raise ValueError(f"measure must be one of {', '.join(map(repr, _FLEXURE_READINGS))} "
                          f"(the flexure's reading), got {measure!r}")
@@ -1027,20 +1033,20 @@ class ChatterGain:
     ----------
     gain : float
         The chatter gain: the smallest proportional gain that was not stable (median over the
-        seeds), in V per unit of the reading (V/N for ``measure="force"``).
+        repeats), in V per unit of the reading (V/N for ``measure="force"``).
     last_stable : float
-        The largest stable gain below it (median over the seeds): the highest usable gain.
+        The largest stable gain below it (median over the repeats): the highest usable gain.
     per_seed : ndarray
-        Each seed's chatter gain.
+        Each repeat's chatter gain.
     searches : list of GainLimit
-        The search of each seed: gains tried and their verdicts.
+        The search of each repeat (seed): gains tried and their verdicts.
     seeds : tuple of int
     ki_ratio : float
         ki/kp (1/s) of the PI; 0 for a plain P loop.
     measure : str
         The reading fed back (``"force"``, ``"torque"`` or ``"deflection"``).
-    reference : float
-        The step the trials took (in the reading's unit).
+    references : tuple of float
+        The step each repeat's trials took (in the reading's unit), one per seed.
     kf, Lh, Km, R : float
         The pivot's stiffness (N*m/rad) and the lever (m), motor constant (N*m/A) and
         resistance (Ohm) of the robot searched: what the unit conversions need.
@@ -1053,7 +1059,7 @@ class ChatterGain:
     seeds: tuple[int, ...]
     ki_ratio: float
     measure: str
-    reference: float
+    references: tuple[float, ...]
     kf: float
     Lh: float
     Km: float
@@ -1076,7 +1082,7 @@ class ChatterGain:
 
     @property
     def spread(self) -> float:
-        """Seed-to-seed spread of the chatter gain: max/min - 1 (0 for one seed)."""
+        """Spread of the repeats' chatter gains: max/min - 1 (0 for one repeat)."""
         return float(self.per_seed.max() / self.per_seed.min() - 1.0)
 
     def torque_gain(self, gain: float | None = None) -> float:
@@ -1093,17 +1099,19 @@ class ChatterGain:
 
 
 def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
-                       measure: str = "force", reference: float = 1.0, duration: float = 0.4,
+                       measure: str = "force", reference: float | Sequence[float] = 1.0,
+                       duration: float = 0.4,
                        refine: int = 12, seeds: Sequence[int] = (0,),
                        **classify_kw) -> ChatterGain:
     """Find, by experiment, the force-loop gain at which contact chatters (handle clamped).
 
     The lab's explicit force controller is a PI on the flexure's force estimate driving the
     motor voltage, ``V = kp*(F_ref - F) + ki*integral(F_ref - F)`` with ``ki = ki_ratio*kp``.
-    For each seed of the sensor noise, :func:`gain_limit` runs every gain of ``kp_grid`` as one
-    trial of a batch (a step of the reference to ``reference`` at t = 0, ``duration`` seconds,
-    judged by :func:`classify`: diverged, saturated, or a voltage ripple above ``chatter_rms``
-    = 1 V RMS), then refines between the last stable gain and the first that was not.
+    For each repeat (one seed of the sensor noise each), :func:`gain_limit` runs every gain of
+    ``kp_grid`` as one trial of a batch (a step of the reference to ``reference`` at t = 0,
+    ``duration`` seconds, judged by :func:`classify`: diverged, saturated, or a voltage ripple
+    above ``chatter_rms`` = 1 V RMS), then refines between the last stable gain and the first
+    that was not. The chatter gain is the median over the repeats.
 
     Parameters
     ----------
@@ -1118,14 +1126,16 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
         ``"force"`` (N, default), ``"torque"`` (N*m) or ``"deflection"`` (rad: with the handle
         clamped the flexure's deflection is the pulley's angle, so this is a position loop on
         the link angle, gain in V/rad of pulley angle).
-    reference : float
-        The step, in the reading's unit.
+    reference : float or sequence of float
+        The step, in the reading's unit: one for all repeats, or one per seed (to spread the
+        set-point over the sensor's resolution steps, where the noise-driven limit depends on
+        it).
     duration : float
         Seconds per trial.
     refine : int
-        Gains added, per seed, between the last stable gain and the limit.
+        Gains added, per repeat, between the last stable gain and the limit.
     seeds : sequence of int
-        Sensor-noise seeds; the result's :attr:`~ChatterGain.gain` is the median over them.
+        Sensor-noise seeds, one per repeat.
     **classify_kw :
         Passed to :func:`classify` (``chatter_rms``, ``window``, ...).
 
@@ -1144,18 +1154,23 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
     _check_clamped(robot)
     ki_ratio = _ki_ratio(ki_ratio)
     _reading_scale(robot.params, measure)
-    if not (isinstance(reference, (int, float)) and math.isfinite(reference) and reference):
-        raise ValueError(f"reference must be a nonzero number, got {reference!r}")
     seeds = tuple(seeds)
     if not seeds or not all(isinstance(s, (int, np.integer)) for s in seeds):
         raise ValueError(f"seeds must be a non-empty sequence of integers, got {seeds!r}")
+    refs = np.atleast_1d(np.asarray(reference, dtype=float))
+    if refs.ndim != 1 or refs.size not in (1, len(seeds)):
+        raise ValueError(f"reference must be a number or one per seed ({len(seeds)}), "
+                         f"got {reference!r}")
+    if not np.all(np.isfinite(refs) & (refs != 0)):
+        raise ValueError(f"reference must be nonzero and finite, got {reference!r}")
+    refs = tuple(float(x) for x in np.broadcast_to(refs, (len(seeds),)))
 
     def make(k):
         return PI(k, ki_ratio * k, measure)
 
     searches = []
-    for s in seeds:
-        gl = gain_limit(robot, make, kp_grid, reference=float(reference), duration=duration,
+    for s, ref in zip(seeds, refs):
+        gl = gain_limit(robot, make, kp_grid, reference=ref, duration=duration,
                         refine=refine, seed=int(s), **classify_kw)
         if not math.isfinite(gl.limit):
             raise ValueError(f"no gain up to {gl.gains[-1]:.4g} chattered (seed {s}); "
@@ -1168,7 +1183,7 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
     last = np.array([gl.last_stable for gl in searches])
     p = robot.params
     return ChatterGain(float(np.median(per_seed)), float(np.median(last)), per_seed, searches,
-                       seeds, ki_ratio, measure, float(reference), float(p.kf), float(p.Lh),
+                       seeds, ki_ratio, measure, refs, float(p.kf), float(p.Lh),
                        float(p.Km), float(p.R))
 
 
@@ -1176,7 +1191,8 @@ def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str)
     """Closed-loop transition matrix of the linear sampled-data PI loop on the flexure reading.
 
     State ``[x, I, u_prev]``: the plant's state (ZOH-exact discretization), the integrator of
-    the error and, with the computation delay on, the voltage computed one sample earlier.
+    the error (only if ``ki_ratio > 0``) and, with the computation delay on, the voltage
+    computed one sample earlier.
     """
     plant = robot.plant
     Ad, Bd = robot.discrete
@@ -1184,20 +1200,23 @@ def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str)
     c = _reading_scale(robot.params, measure) * plant.c_deflection   # reading = c @ x
     b = Bd[:, 0]                                                        # volts in
     nx = Ad.shape[0]
+    ni = 1 if ki_ratio > 0 else 0
     delay = robot.nonideal.computation_delay
-    n = nx + 1 + (1 if delay else 0)
+    n = nx + ni + (1 if delay else 0)
     u = np.zeros(n)                       # u = kp*(0 - c x) + ki*I
     u[:nx] = -kp * c
-    u[nx] = ki_ratio * kp
+    if ni:
+        u[nx] = ki_ratio * kp
     M = np.zeros((n, n))
     M[:nx, :nx] = Ad
     if delay:
-        M[:nx, nx + 1] = b
-        M[nx + 1, :] = u
+        M[:nx, n - 1] = b
+        M[n - 1, :] = u
     else:
         M[:nx, :] += np.outer(b, u)
-    M[nx, :nx] -= ts * c                  # I[k+1] = I[k] + ts*(0 - c x)
-    M[nx, nx] += 1.0
+    if ni:
+        M[nx, :nx] -= ts * c              # I[k+1] = I[k] + ts*(0 - c x)
+        M[nx, nx] += 1.0
     return M
 
 
@@ -1281,5 +1300,55 @@ def noise_limited_gain(robot: Robot, *, measure: str = "force", chatter_rms: flo
     return _positive(chatter_rms, "chatter_rms") / (scale * math.sqrt(var))
 
 
+@dataclass
+class RippleScan:
+    """The chatter criterion's number along a list of gains (see :func:`ripple_scan`).
+
+    Attributes
+    ----------
+    gains : ndarray
+        The gains, ascending (V per unit of the reading).
+    ripple : ndarray
+        Voltage ripple over the final window, V RMS (:func:`voltage_ripple`); ``nan`` for a
+        trial that diverged (its log holds still after it stopped).
+    verdicts : list of Verdict
+        :func:`classify`'s verdict per gain.
+    """
+
+    gains: np.ndarray
+    ripple: np.ndarray
+    verdicts: list[Verdict]
+
+    @property
+    def statuses(self) -> list[str]:
+        """The verdicts' status words."""
+        return [v.status for v in self.verdicts]
+
+
+def ripple_scan(robot: Robot, gains, ki_ratio: float = 10.0, *, measure: str = "force",
+                reference: float = 1.0, duration: float = 0.4, seed: int | None = 0,
+                window: float = 0.1, block: float = 0.005, **classify_kw) -> RippleScan:
+    """Run the loop of :func:`force_chatter_gain` once per gain (one batch) and measure the
+    voltage ripple that its chatter verdict judges: the curve behind the chatter gain.
+
+    Parameters are those of :func:`force_chatter_gain` (one ``seed``), plus :func:`classify`'s
+    ``window`` and ``block``.
+    """
+    from .controllers import PI
+
+    _check_clamped(robot)
+    ki_ratio = _ki_ratio(ki_ratio)
+    _reading_scale(robot.params, measure)
+    g = np.sort(_finite_array(gains, "gains"))
+    if g.size == 0 or np.any(g <= 0):
+        raise ValueError("gains must be positive numbers")
+    tr = simulate(robot, PI(g, ki_ratio * g, measure), float(reference), duration, seed=seed)
+    ripple = voltage_ripple(tr.t, tr.voltage, window=window, block=block)
+    ripple = np.where(tr.diverged, np.nan, ripple)
+    verdicts = _classify_trace(tr, robot.params.v_max, window=window, block=block,
+                               **classify_kw)
+    return RippleScan(g, ripple, verdicts)
+
+
 __all__ += ["voltage_ripple", "ChatterGain", "force_chatter_gain", "sampled_data_limit",
-            "noise_limited_gain"]
+            "noise_limited_gain", "RippleScan", "ripple_scan"]

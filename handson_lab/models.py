@@ -33,6 +33,11 @@ def reflected_inertia(p: ParameterSet) -> float:
 def rigid_motor_ss(p: ParameterSet, *, inductance: bool = True) -> control.StateSpace:
     """DC motor with a rigid drive train: voltage V (V) in, motor angle theta_a (rad) out.
 
+    ``p.bm`` is mechanical damping *on top of* the back-EMF term, the handout's model (reading
+    (A) in Module 1). Table 1's bm is within 2 % of Km*ke/R, the back-EMF damping itself, so with
+    :data:`~handson_lab.params.TABLE1` this counts that damping twice; the virtual robot's
+    :data:`~handson_lab.device.DEVICE` replaces bm by a small mechanical term (reading (B)).
+
     States are ``[theta_a, omega_a, i]`` (rad, rad/s, A); with ``inductance=False`` the current
     follows the voltage at once (L = 0) and the states are ``[theta_a, omega_a]``.
     """

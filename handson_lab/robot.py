@@ -214,7 +214,8 @@ class Detached(Environment):
     """The pinion lifted off the pulley: the motor and gearhead turn alone (Module 1).
 
     No pulley, flexure or handle: the gear node carries only the gearhead's inertia ``Jg``, the
-    force reading stays at zero, and there is no workspace limit. The original lab's Module 1
+    force reading carries only the sensor's noise and quantization (no force), and there is no
+    workspace limit. The original lab's Module 1
     velocity test (15 rad/s at the gear output, from 0.5 Hz) would swing the pulley +-34 deg at
     0.5 Hz, close to the +-40 deg workspace, so the virtual lab runs it detached.
     """
