@@ -14,7 +14,7 @@ import control
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter, NullLocator
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 
 from . import analysis
 from .checks import frequency_grid
@@ -295,6 +295,20 @@ def root_locus_plot(G, *, gain_unit: str = "", xlim=None, ylim=None, title: str 
 
 
 
+def _title(ax):
+    """A title as plain text at a fixed place: ``set_title`` would re-measure every tick label
+    on each redraw to dodge them, a large part of a slider's redraw time."""
+    return ax.text(0.5, 1.02, "", transform=ax.transAxes, ha="center", va="bottom", fontsize=9)
+
+
+def _lean_axes(*axes):
+    """Few tick labels on the linear axes of a view that is redrawn often (text is costly)."""
+    for ax in axes:
+        ax.yaxis.set_major_locator(MaxNLocator(5))
+        if ax.get_xscale() == "linear":
+            ax.xaxis.set_major_locator(MaxNLocator(6))
+
+
 class LoopView:
     """A step response beside a Bode magnitude plot of one closed loop, redrawn in place.
 
@@ -325,12 +339,16 @@ class LoopView:
         # costs most of a redraw.
         self.ax_bode.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
         self.ax_bode.xaxis.set_minor_locator(NullLocator())  # 48 minor ticks: a third of a redraw
+        self.ax_bode.xaxis.set_major_locator(FixedLocator(
+            10.0 ** np.arange(math.floor(math.log10(self.w[0])),
+                              math.ceil(math.log10(self.w[-1])) + 1)))
+        _lean_axes(self.ax_step, self.ax_bode)
         self.ax_bode.set_ylabel("magnitude (dB)")
         self.ax_bode.set_xlim(self.w[0], self.w[-1])
         for ax in (self.ax_step, self.ax_bode):
             ax.grid(True, which="major", alpha=0.3)  # minor log grid lines cost redraw time
-        self.step_title = self.ax_step.set_title("", fontsize=9)
-        self.bode_title = self.ax_bode.set_title("", fontsize=9)
+        self.step_title = _title(self.ax_step)
+        self.bode_title = _title(self.ax_bode)
         self.warn = [ax.text(0.5, 0.5, "", transform=ax.transAxes, **_UNSTABLE_STYLE)
                      for ax in (self.ax_step, self.ax_bode)]
 
@@ -398,7 +416,8 @@ class TraceView:
         self.ax_v.set_ylabel("voltage command (V)")
         for ax in (self.ax_y, self.ax_v):
             ax.grid(True, alpha=0.3)
-        self.title_y = self.ax_y.set_title("", fontsize=9)
+        self.title_y = _title(self.ax_y)
+        _lean_axes(self.ax_y, self.ax_v)
         self.warn = self.ax_y.text(0.5, 0.5, "", transform=self.ax_y.transAxes,
                                    **_UNSTABLE_STYLE)
 
