@@ -438,7 +438,7 @@ def classify(t, command, voltage=None, *, v_max: float = 24.0, diverged_at: floa
     if nwin > t.size:
         raise ValueError(f"the run ({t[-1] - t[0] + dt:.3g} s) is shorter than the final "
                          f"window ({window} s)")
-    tail_u, tail_v = u[-nwin:], v[-nwin:]
+    tail_u = u[-nwin:]
     sat = np.abs(u) > v_max * (1.0 + 1e-12)
 
     def onset(flags: np.ndarray) -> float:
@@ -456,8 +456,7 @@ def classify(t, command, voltage=None, *, v_max: float = 24.0, diverged_at: floa
         return Verdict("saturated", onset(flags),
                        f"command beyond +-{v_max:g} V in {100 * frac:.0f} % of the final "
                        f"{window:g} s")
-    ripple_tail = _block_rms_ripple(tail_v, nblk)
-    level = float(np.sqrt(np.mean(ripple_tail ** 2))) if ripple_tail.size else 0.0
+    level = voltage_ripple(t, v, window=window, block=block)
     if level > chatter_rms:
         flags = _block_rms_ripple(v, nblk) > chatter_rms
         return Verdict("chattering", onset(flags),
