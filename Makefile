@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: lab test unit notebooks html key bench clean
+.PHONY: lab test unit notebooks html key bench clean test-min
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
@@ -42,5 +42,13 @@ key: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
+# The suite on the lowest supported versions of the runtime dependencies (constraints-min.txt).
+test-min:
+	$(PYTHON) -m venv .venv-min
+	.venv-min/bin/python -m pip install --quiet -c constraints-min.txt -e '.[test]'
+	.venv-min/bin/python -m pytest -n 2 tests
+	HANDSON_LAB_HEADLESS=1 .venv-min/bin/python -m pytest --nbval-lax -n 2 --dist loadfile \
+	  -p no:cacheprovider notebooks
+
 clean:
-	rm -rf $(VENV) html answer-key
+	rm -rf $(VENV) .venv-min html answer-key
