@@ -17,8 +17,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test,lab]'
 	touch $(STAMP)
 
+# Jupyter refuses to run as root unless told; containers and lab machines often run as root.
 lab: $(STAMP)
-	MPLBACKEND=module://matplotlib_inline.backend_inline $(BIN)/jupyter lab notebooks
+	MPLBACKEND=module://matplotlib_inline.backend_inline $(BIN)/jupyter lab notebooks \
+	  $$([ "$$(id -u)" = 0 ] && echo --allow-root)
 
 test: unit notebooks
 
