@@ -7,9 +7,8 @@ plots, widgets, experiments and notebooks all read a system the same way.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import warnings
+from dataclasses import dataclass
 
 import control
 import numpy as np
@@ -79,38 +78,43 @@ def poles(sys) -> np.ndarray:
     return np.asarray(_siso(sys).poles(), dtype=complex)
 
 
-def _origin_distance(sys, p):
-    """How far poles are from the stability boundary's "integrator" point: s = 0, or z = 1."""
-    return np.abs(p - 1.0) if sys.isdtime(strict=True) else np.abs(p)
+def _tolerance(sys, p) -> float:
+    """Round-off scale of pole positions: relative to the fastest pole (continuous), or to
+    the unit circle (sampled)."""
+    if sys.isdtime(strict=True):
+        return 1e-12
+    return 1e-12 * (max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0)
 
 
-def _margin(sys, p):
-    """Signed distance inside the stable region: -Re(s), or 1 - |z| for sampled systems."""
-    return 1.0 - np.abs(p) if sys.isdtime(strict=True) else -p.real
+def _at_integrator(sys, p) -> np.ndarray:
+    """Which poles are integrators: at s = 0, or at z = 1 for a sampled system."""
+    if sys.isdtime(strict=True):
+        return np.abs(p - 1.0) < 1e-9
+    return np.abs(p) < _tolerance(sys, p)
+
+
+def _inside(sys, p, margin: float = 0.0) -> np.ndarray:
+    """Which poles lie inside the stable region (left half plane, or the unit disc) by more
+    than ``margin`` (rad/s for -Re(s); 1 - |z| for sampled systems)."""
+    depth = 1.0 - np.abs(p) if sys.isdtime(strict=True) else -p.real
+    return depth > margin + _tolerance(sys, p)
 
 
 def is_stable(sys, *, margin: float = 0.0) -> bool:
     """True if every pole is strictly inside the stable region (left half plane, or the unit
     disc for a sampled system) by more than ``margin``; an integrator is not stable."""
-    p = poles(sys)
-    scale = 1.0 if sys.isdtime(strict=True) else (max(1.0, float(np.max(np.abs(p))))
-                                                  if p.size else 1.0)
-    return bool(np.all(_margin(sys, p) > margin + 1e-12 * scale))
+    return bool(np.all(_inside(sys, poles(sys), margin)))
 
 
 def classify(sys) -> str:
     """``"stable"``, ``"integrating"`` (one integrator, the rest stable: a position driven by a
     velocity) or ``"unstable"``. Works for continuous and sampled systems."""
     p = poles(sys)
-    scale = 1.0 if sys.isdtime(strict=True) else (max(1.0, float(np.max(np.abs(p))))
-                                                  if p.size else 1.0)
-    at_origin = _origin_distance(sys, p) < 1e-12 * scale * (1e3 if sys.isdtime(strict=True)
-                                                            else 1.0)
-    rest = p[~at_origin]
-    if not np.all(_margin(sys, rest) > 1e-12 * scale):
+    integrators = _at_integrator(sys, p)
+    if not np.all(_inside(sys, p[~integrators])):
         return "unstable"
-    n0 = int(np.count_nonzero(at_origin))
-    return "stable" if n0 == 0 else "integrating" if n0 == 1 else "unstable"
+    n = int(np.count_nonzero(integrators))
+    return "stable" if n == 0 else "integrating" if n == 1 else "unstable"
 
 
 def response(sys, w) -> np.ndarray:
@@ -124,11 +128,7 @@ def response(sys, w) -> np.ndarray:
 
 def dc_gain(sys) -> float:
     """Gain at zero frequency (``inf`` for a system with an integrator)."""
-    if classify(sys) == "integrating":
-        return math.inf
-    p = poles(sys)
-    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
-    if np.any(_origin_distance(sys, p) < 1e-12 * scale):
+    if np.any(_at_integrator(sys, poles(sys))):
         return math.inf
     return float(np.real(response(sys, [0.0])[0]))
 
