@@ -31,6 +31,7 @@ import numpy as np
 
 from . import analysis
 from .analysis import StepMetrics, response_metrics
+from .controllers import LAB_FORCE_GAINS
 from .robot import Clamped, Detached, Free, Robot, TorqueProfile, Trace, simulate
 
 __all__ = [
@@ -1186,6 +1187,38 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
                        float(p.Km), float(p.R))
 
 
+#: Modules 2 and 3's chatter experiment on the clamped handle, shared so that both notebooks run
+#: exactly the same one: the force step (N; Module 6's smallest amplitude, device-facts.md), the
+#: PI's Ki/Kp (1/s, the lab force gains') and the ladder of proportional gains tried (V/N).
+LAB_FORCE_STEP = 1.0
+LAB_FORCE_KI_RATIO = LAB_FORCE_GAINS["ki"] / LAB_FORCE_GAINS["kp"]
+LAB_CHATTER_GAINS = tuple(np.geomspace(1.0, 3000.0, 25))
+
+
+def staggered_set_points(robot: Robot, step: float = LAB_FORCE_STEP, repeats: int = 5
+                         ) -> np.ndarray:
+    """``repeats`` force set-points (N) from ``step`` upwards, 1/``repeats`` of one step of the
+    robot's force reading apart.
+
+    The virtual sensor's zero sits exactly on a quantization step, so a round force lands on one
+    and the noise-driven chatter gain depends on where between two steps the reading sits; a
+    real sensor's offset puts it anywhere. Spreading the repeats over one step averages that out.
+    """
+    if not (isinstance(repeats, (int, np.integer)) and repeats >= 1):
+        raise ValueError(f"repeats must be a positive integer, got {repeats!r}")
+    p = robot.params
+    return _positive(step, "step") + p.kf * p.q_defl / p.Lh * np.arange(repeats) / repeats
+
+
+def lab_force_chatter_gain(robot: Robot, set_points, *, kp_grid=LAB_CHATTER_GAINS,
+                           **kwargs) -> ChatterGain:
+    """The lab's chatter experiment: :func:`force_chatter_gain` with the lab's PI ratio, one
+    repeat per set-point (from :func:`staggered_set_points`), each with its own noise seed."""
+    set_points = _finite_array(set_points, "set_points")
+    return force_chatter_gain(robot, np.asarray(kp_grid, dtype=float), LAB_FORCE_KI_RATIO,
+                              reference=set_points, seeds=range(set_points.size), **kwargs)
+
+
 def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str) -> np.ndarray:
     """Closed-loop transition matrix of the linear sampled-data PI loop on the flexure reading.
 
@@ -1350,4 +1383,6 @@ def ripple_scan(robot: Robot, gains, ki_ratio: float = 10.0, *, measure: str = "
 
 
 __all__ += ["voltage_ripple", "ChatterGain", "force_chatter_gain", "sampled_data_limit",
-            "noise_limited_gain", "RippleScan", "ripple_scan"]
+            "noise_limited_gain", "RippleScan", "ripple_scan", "LAB_FORCE_STEP",
+            "LAB_FORCE_KI_RATIO", "LAB_CHATTER_GAINS", "staggered_set_points",
+            "lab_force_chatter_gain"]

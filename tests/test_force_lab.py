@@ -181,3 +181,26 @@ def test_repeats_can_spread_the_set_point_over_the_sensor_steps():
         force_chatter_gain(r, GRID, reference=refs, seeds=(0, 1))
     with pytest.raises(ValueError, match="nonzero"):
         force_chatter_gain(r, GRID, reference=0.0)
+
+
+def test_lab_chatter_protocol_is_shared_and_staggered():
+    import numpy as np
+    import pytest
+
+    from handson_lab import experiments as ex
+    from handson_lab.controllers import LAB_FORCE_GAINS
+    from handson_lab.robot import Clamped, Robot
+
+    robot = Robot(environment=Clamped())
+    p = robot.params
+    pts = ex.staggered_set_points(robot, 2.0, repeats=4)
+    np.testing.assert_allclose(np.diff(pts), p.kf * p.q_defl / p.Lh / 4)
+    assert pts[0] == 2.0
+    with pytest.raises(ValueError, match="repeats"):
+        ex.staggered_set_points(robot, repeats=0)
+    assert ex.LAB_FORCE_KI_RATIO == LAB_FORCE_GAINS["ki"] / LAB_FORCE_GAINS["kp"]
+    grid = np.geomspace(10, 200, 8)
+    got = ex.lab_force_chatter_gain(robot, pts[:2], kp_grid=grid, refine=2)
+    ref = ex.force_chatter_gain(robot, grid, ex.LAB_FORCE_KI_RATIO, reference=pts[:2],
+                                seeds=range(2), refine=2)
+    assert got.gain == ref.gain and list(got.per_seed) == list(ref.per_seed)
