@@ -8,7 +8,6 @@ of drawing a diverging curve. Frequencies are in rad/s with Hz beside them; time
 from __future__ import annotations
 
 import math
-from typing import Sequence
 
 import control
 import matplotlib.pyplot as plt

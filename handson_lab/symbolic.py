@@ -8,10 +8,8 @@ the stability limit, and a compact display.
 from __future__ import annotations
 
 import math
-from typing import Mapping
 
 import control
-import numpy as np
 import sympy as sp
 
 __all__ = [
