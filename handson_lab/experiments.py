@@ -352,12 +352,11 @@ class Verdict:
 
 
 def _block_rms_ripple(u: np.ndarray, block: int) -> np.ndarray:
-    """RMS of u about each block's own mean (the fast ripple), one value per whole block."""
-    nb = u.size // block
-    if nb == 0:
-        return np.zeros(0)
-    ub = u[: nb * block].reshape(nb, block)
-    return ub.std(axis=1)
+    """RMS of u about each block's own mean (the fast ripple), one value per whole block of the
+    last axis."""
+    nb = u.shape[-1] // block
+    ub = u[..., : nb * block].reshape(u.shape[:-1] + (nb, block))
+    return ub.std(axis=-1)
 
 
 def classify(t, command, voltage=None, *, v_max: float = 24.0, diverged_at: float = math.inf,
@@ -1018,10 +1017,7 @@ def voltage_ripple(t, voltage, *, window: float = 0.1, block: float = 0.005):
     nwin = max(nblk, int(round(_positive(window, "window") / dt)))
     if nwin > t.size:
         raise ValueError(f"the run is shorter than the final window ({window} s)")
-    nb = nwin // nblk
-    tail = v[..., -nwin:][..., : nb * nblk]
-    blocks = tail.reshape(tail.shape[:-1] + (nb, nblk))
-    level = np.sqrt(np.mean(blocks.std(axis=-1) ** 2, axis=-1))
+    level = np.sqrt(np.mean(_block_rms_ripple(v[..., -nwin:], nblk) ** 2, axis=-1))
     return float(level) if v.ndim == 1 else level
 
 
