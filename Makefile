@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 export MPLBACKEND := Agg
 
-.PHONY: lab test unit notebooks html key bench clean test-min
+.PHONY: lab test unit notebooks html key bench clean test-min clean-notebooks
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
@@ -15,7 +15,28 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,lab]'
+	@$(MAKE) --no-print-directory git-filter
 	touch $(STAMP)
+
+# Cell ids stay; of language_info only the name stays (JupyterLab adds the kernel's version).
+STRIP := '$(abspath $(BIN))/python' -m nbstripout --keep-id --extra-keys \
+  'metadata.language_info.codemirror_mode metadata.language_info.file_extension \
+  metadata.language_info.mimetype metadata.language_info.nbconvert_exporter \
+  metadata.language_info.pygments_lexer metadata.language_info.version'
+
+# Outputs that JupyterLab saves into a notebook stay on disk but never reach git: the clean filter
+# named in .gitattributes strips them (cell ids kept) whenever git reads a notebook.
+.PHONY: git-filter
+git-filter:
+	@if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then \
+	  git config filter.nbstripout.clean "$(STRIP)" && \
+	  git config filter.nbstripout.smudge cat && \
+	  git config diff.ipynb.textconv "$(STRIP) -t" && \
+	  echo "git: notebooks are stripped of outputs on commit (filter nbstripout)"; fi
+
+# Removes outputs and execution counts from the notebooks on disk (git already ignores them).
+clean-notebooks: $(STAMP)
+	$(STRIP) notebooks/*.ipynb
 
 # Jupyter refuses to run as root unless told; containers and lab machines often run as root.
 lab: $(STAMP)

@@ -6,6 +6,7 @@ CommonMark too). Math is set aside first, as JupyterLab does before it renders M
 """
 import json
 import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -93,9 +94,19 @@ def test_no_bold_left_unrendered(path):
                     assert "**" not in child.content, (path.name, i, child.content)
 
 
+def _committed_cells(path):
+    """The cells git holds for ``path`` (the index), or the file's outside a git checkout.
+
+    After a JupyterLab session the file on disk may hold outputs; git's clean filter keeps them
+    out of the index (tests/test_git_filter.py), and that is what a commit takes."""
+    r = subprocess.run(["git", "show", f":{path.relative_to(ROOT).as_posix()}"], cwd=ROOT,
+                       capture_output=True, text=True, encoding="utf-8")
+    return json.loads(r.stdout)["cells"] if r.returncode == 0 else _cells(path)
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_committed_without_outputs(path):
-    for i, cell in enumerate(_cells(path)):
+    for i, cell in enumerate(_committed_cells(path)):
         if cell["cell_type"] == "code":
             assert cell["outputs"] == [], f"{path.name}: cell {i} has outputs"
             assert cell["execution_count"] is None, f"{path.name}: cell {i} has an execution count"
