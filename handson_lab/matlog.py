@@ -26,7 +26,14 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["BodeLog", "read_bode_log", "write_bode_log", "log_filename", "matlab_num2str",
-           "SIGNAL_VARIABLES", "from_sweep"]
+           "SIGNAL_VARIABLES", "from_sweep", "sample_logs", "SAMPLE_LOGS_ENV"]
+
+#: Folder of the real robot's sample logs (``BW_*.mat`` from the original lab's
+#: ``MatlabSimulink/module6/sample_data/``, github.com/HMILab/HandsOnSEA, MIT licence). They are
+#: not part of this repository: download them into ``data/sample_logs/``, or point this
+#: variable at a folder that holds them (CI points it at ``../shared/sample_logs``).
+SAMPLE_LOGS_ENV = "HANDSON_LAB_SAMPLE_LOGS"
+_DEFAULT_SAMPLE_LOGS = Path(__file__).resolve().parents[1] / "data" / "sample_logs"
 
 #: Names the original files use for the measured signal, in the order they are looked for.
 SIGNAL_VARIABLES = ("f_all", "v_all", "vel_all")
@@ -159,6 +166,30 @@ def read_bode_log(path, *, signal: str | None = None, amplitude: float | None = 
     amplitude = fa if amplitude is None else float(amplitude)
     bias = fb if bias is None else float(bias)
     return BodeLog(t_all, y_all, signal, vgain, amplitude, bias)
+
+
+def sample_logs(*, required: bool | None = None) -> list[Path]:
+    """The real robot's sample logs, ``BW_*.mat``, sorted by name; empty if there are none.
+
+    Looked for in ``$HANDSON_LAB_SAMPLE_LOGS`` if set, else in ``data/sample_logs/``.
+
+    Parameters
+    ----------
+    required : bool, optional
+        Raise FileNotFoundError instead of returning an empty list. By default the logs are
+        required exactly when ``HANDSON_LAB_SAMPLE_LOGS`` is set: whoever names a folder
+        expects the logs to be there.
+    """
+    named = os.environ.get(SAMPLE_LOGS_ENV)
+    folder = Path(named) if named else _DEFAULT_SAMPLE_LOGS
+    if required is None:
+        required = bool(named)
+    paths = sorted(folder.glob("BW_*.mat"))
+    if required and not paths:
+        raise FileNotFoundError(
+            f"no BW_*.mat logs in {folder} ({SAMPLE_LOGS_ENV}={named!r}); download them from "
+            "github.com/HMILab/HandsOnSEA, MatlabSimulink/module6/sample_data/")
+    return paths
 
 
 def write_bode_log(log: BodeLog, directory=".", *, filename: str | None = None) -> Path:

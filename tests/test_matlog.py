@@ -1,7 +1,6 @@
 """MATLAB logs of the original lab: names, round trip, and gains as Bode_fit.m computes them."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,12 +10,10 @@ import scipy.optimize
 from handson_lab.controllers import lab_force_cascade
 from handson_lab.experiments import bode_gains, sine_sweep
 from handson_lab.matlog import (
-    BodeLog, from_sweep, log_filename, matlab_num2str, read_bode_log, write_bode_log,
+    SAMPLE_LOGS_ENV, BodeLog, from_sweep, log_filename, matlab_num2str, read_bode_log,
+    sample_logs, write_bode_log,
 )
 from handson_lab.robot import Robot
-
-SAMPLE_DIR = Path(__file__).resolve().parents[1] / "data" / "sample_logs"
-
 
 def bode_fit_m(t_all, f_all, ref_amp, bias, trcount):
     """What MATLAB's Bode_fit.m computes, written out independently for the test.
@@ -138,13 +135,28 @@ def test_reader_errors_are_clear(tmp_path):
         write_bode_log(BodeLog(np.ones(2), np.ones(2), "x_all", None, 1.0, 0.0), tmp_path)
 
 
-@pytest.mark.skipif(not any(SAMPLE_DIR.glob("BW_*.mat")),
-                    reason="the original lab's sample logs (MatlabSimulink/module6/sample_data/"
-                           "BW_*.mat) are not in this repository: they are binary and could not "
-                           "be retrieved here; put them in data/sample_logs/ to run this test")
 def test_real_sample_logs_reproduce_their_stored_vgain():
-    for path in sorted(SAMPLE_DIR.glob("BW_*.mat")):
+    """The original fit, redone here, gives the gains MATLAB stored in the real logs.
+
+    The logs are found through $HANDSON_LAB_SAMPLE_LOGS (CI sets it: missing logs fail there)
+    or in data/sample_logs/ (missing logs skip)."""
+    paths = sample_logs()
+    if not paths:
+        pytest.skip("no real sample logs: set HANDSON_LAB_SAMPLE_LOGS or put BW_*.mat in "
+                    "data/sample_logs/ (see README)")
+    assert len(paths) >= 2
+    for path in paths:
         log = read_bode_log(path)
-        n = log.n_trials
-        gains, _ = bode_gains(log.t_all, log.y_all, log.amplitude, log.bias, n_trials=n)
-        np.testing.assert_allclose(gains, log.vgain, rtol=1e-3, err_msg=path.name)
+        assert log.n_trials == 24 and log.amplitude > 0, path.name
+        gains, _ = bode_gains(log.t_all, log.y_all, log.amplitude, log.bias, n_trials=log.n_trials)
+        error_db = 20 * np.log10(gains / log.vgain)
+        assert np.max(np.abs(error_db)) <= 0.01, (path.name, error_db)
+
+
+def test_sample_logs_required_when_the_variable_names_a_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv(SAMPLE_LOGS_ENV, str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="HANDSON_LAB_SAMPLE_LOGS"):
+        sample_logs()
+    assert sample_logs(required=False) == []
+    (tmp_path / "BW_1_-1.5.mat").write_bytes(b"")
+    assert [p.name for p in sample_logs()] == ["BW_1_-1.5.mat"]
