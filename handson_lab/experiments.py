@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Callable, Sequence
 
 import numpy as np
@@ -1382,3 +1383,26 @@ __all__ += ["voltage_ripple", "ChatterGain", "force_chatter_gain", "sampled_data
             "noise_limited_gain", "RippleScan", "ripple_scan", "LAB_FORCE_STEP",
             "LAB_FORCE_KI_RATIO", "LAB_CHATTER_GAINS", "staggered_set_points",
             "lab_force_chatter_gain"]
+
+
+# ---------------------------------------------------------------------------------------------
+# The stated choices behind the chatter verdict, for prose that quotes them
+# ---------------------------------------------------------------------------------------------
+def _defaults(fn, *names) -> dict:
+    import inspect
+
+    params = inspect.signature(fn).parameters
+    return {name: params[name].default for name in names}
+
+
+#: :func:`classify`'s chatter criterion, read from its defaults so that a notebook quoting the
+#: criterion quotes what runs: ``window`` (s, the final stretch judged), ``block`` (s, the ripple
+#: is measured about each block's mean, so only ripple faster than 1/block counts),
+#: ``chatter_rms`` (V RMS, the threshold) and ``saturated_fraction``. These are the course
+#: pack's choices (see :func:`classify`), not measured facts of the device.
+CHATTER_CRITERION = MappingProxyType(_defaults(classify, "window", "block", "chatter_rms",
+                                               "saturated_fraction"))
+#: Seconds per trial of :func:`force_chatter_gain` and so of :func:`lab_force_chatter_gain`.
+LAB_CHATTER_DURATION = _defaults(force_chatter_gain, "duration")["duration"]
+
+__all__ += ["CHATTER_CRITERION", "LAB_CHATTER_DURATION"]

@@ -1,0 +1,33 @@
+"""The chatter criterion as notebooks quote it (experiments.CHATTER_CRITERION) is the one that runs."""
+import numpy as np
+import pytest
+
+from handson_lab import experiments
+from handson_lab.experiments import CHATTER_CRITERION, LAB_CHATTER_DURATION, classify
+
+
+def test_criterion_values_are_the_stated_ones():
+    assert dict(CHATTER_CRITERION) == {"window": 0.1, "block": 0.005, "chatter_rms": 1.0,
+                                       "saturated_fraction": 0.5}
+    assert LAB_CHATTER_DURATION == 0.4
+    with pytest.raises(TypeError):
+        CHATTER_CRITERION["chatter_rms"] = 2.0  # read-only: it describes classify, not sets it
+
+
+@pytest.mark.parametrize("factor, status", [(1.05, "chattering"), (0.95, "stable")])
+def test_threshold_is_classify_threshold(factor, status):
+    """A 2 kHz buzz of RMS just above / below the quoted threshold is judged as quoted."""
+    t = np.arange(0, 0.3, 1e-4)
+    rms = factor * CHATTER_CRITERION["chatter_rms"]
+    v = 3.0 + rms * np.sqrt(2) * np.sin(2 * np.pi * 2000 * t)
+    assert classify(t, v).status == status
+
+
+def test_block_sets_what_counts_as_fast():
+    """Ripple much slower than 1/block hardly counts; ripple much faster counts in full."""
+    t = np.arange(0, 0.3, 1e-4)
+    f_block = 1 / CHATTER_CRITERION["block"]
+    slow = 2.0 * np.sqrt(2) * np.sin(2 * np.pi * f_block / 10 * t)
+    fast = 2.0 * np.sqrt(2) * np.sin(2 * np.pi * f_block * 10 * t)
+    assert experiments.voltage_ripple(t, slow) < 0.5
+    assert experiments.voltage_ripple(t, fast) == pytest.approx(2.0, rel=0.02)
