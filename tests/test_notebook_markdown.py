@@ -122,3 +122,44 @@ def test_the_check_fails_on_a_notebook_of_hash_lines():
     fixed = [{"cell_type": "markdown", "source": ["# Title\n", "\n", "Some **bold** prose\n"]},
              {"cell_type": "markdown", "source": ["## Section\n", "more $x_1 = y_1$ prose\n"]}]
     assert outline_problems(fixed) == []
+
+
+#: ``{name:.4g}``: a format field; in a string without the f prefix it shows up as typed.
+_FORMAT_FIELD = re.compile(r"\{[A-Za-z_][^{}\n]*:[<>^+ #0-9,.]*[defgs%]\}")
+
+
+def forgotten_f_prefixes(cells):
+    """String literals with a format field but no ``f`` prefix: ``"... {x:.3g} ..."``."""
+    import io
+    import tokenize
+
+    found = []
+    for i, cell in enumerate(cells):
+        if cell["cell_type"] != "code":
+            continue
+        source = "".join(cell["source"])
+        if source.lstrip().startswith(("%%", "!")):
+            continue
+        try:
+            tokens = list(tokenize.generate_tokens(io.StringIO(source).readline))
+        except (tokenize.TokenError, SyntaxError):
+            continue
+        for tok in tokens:
+            if tok.type != tokenize.STRING:
+                continue
+            prefix = tok.string[:tok.string.index(tok.string[-1])].lower()
+            if "f" not in prefix and _FORMAT_FIELD.search(tok.string) and ".format" not in source:
+                found.append((i, tok.string[:70]))
+    return found
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+def test_no_format_field_without_f_prefix(path):
+    assert forgotten_f_prefixes(_cells(path)) == [], path.name
+
+
+def test_the_f_prefix_check_finds_a_forgotten_prefix():
+    cell = {"cell_type": "code", "source": ['x = 2\n', 'print(f"{x:.3g} V " "and {x:.4g} A")\n']}
+    assert [i for i, _ in forgotten_f_prefixes([cell])] == [0]
+    cell["source"][1] = 'print(f"{x:.3g} V " f"and {x:.4g} A", r"$\\frac{a}{b}$")\n'
+    assert forgotten_f_prefixes([cell]) == []
