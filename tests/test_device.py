@@ -2,12 +2,14 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from handson_lab.device import (
-    DEVICE, EXTRA_SYMBOLS, PAPER_DEVICE, hand_parameters, no_load_speed, total_ratio,
+    DEVICE, EXTRA_SYMBOLS, LEAF_THICKNESS_TOLERANCE, PAPER_DEVICE, as_built_pivot,
+    hand_parameters, no_load_speed, pivot_beam_stiffness, pivot_stiffness, total_ratio,
 )
-from handson_lab.params import TABLE1
+from handson_lab.params import TABLE1, TABLE2
 
 
 def test_device_has_every_table1_symbol_and_the_extras():
@@ -58,3 +60,54 @@ def test_hand_parameters():
     assert k == pytest.approx(200 * 0.062 ** 2)
     with pytest.raises(ValueError, match="stiffness"):
         hand_parameters(stiffness=-1.0)
+
+
+# -- Module 3's compliant pivot -------------------------------------------------------------------
+def test_pivot_beam_model_against_the_closed_forms():
+    """The beam model knows neither formula: it gives the paper's 8(3l^2-3l+1)EI/l, and formula
+    (1) times Lh is that times cos(alpha)."""
+    g = TABLE2
+    EI = g.E * g.w * g.t ** 3 / 12
+    paper = 8 * (3 * g.lam ** 2 - 3 * g.lam + 1) * EI / g.l
+    k, drift = pivot_beam_stiffness(g)
+    # the leaves' axial compliance, of order (t/l)^2, is all that separates them
+    assert k == pytest.approx(paper, rel=(g.t / g.l) ** 2)
+    assert k < paper
+    assert pivot_stiffness(g) == pytest.approx(k * math.cos(g.alpha), rel=(g.t / g.l) ** 2)
+    assert pivot_beam_stiffness(g, elements=1)[0] == pytest.approx(k, rel=1e-9)  # exact elements
+    assert abs(drift[1]) < 1e-3 * g.l  # the body turns about the crossing point
+    # leaves crossing at their middles: the known 2EI/l of a symmetric cross-spring pivot
+    mid = g.replace(lam=0.5)
+    assert pivot_beam_stiffness(mid)[0] == pytest.approx(2 * EI / g.l, rel=1e-3)
+    # and the angle between the leaves does not enter (it would only if they were parallel)
+    assert pivot_beam_stiffness(g.replace(alpha=math.radians(30)))[0] == pytest.approx(k, rel=1e-3)
+
+
+def test_pivot_stiffness_at_another_thickness_follows_the_beam_model():
+    for t in (0.6e-3, 1.4e-3):
+        beam, _ = pivot_beam_stiffness(TABLE2.replace(t=t))
+        assert pivot_stiffness(thickness=t) == pytest.approx(beam * math.cos(TABLE2.alpha),
+                                                             rel=(t / TABLE2.l) ** 2)
+    with pytest.raises(ValueError, match="thickness"):
+        pivot_stiffness(thickness=-1e-3)
+
+
+def test_as_built_pivot_is_seeded_and_within_tolerance():
+    tol = LEAF_THICKNESS_TOLERANCE.value
+    assert tol == pytest.approx(0.035e-3) and LEAF_THICKNESS_TOLERANCE.source
+    a, b = as_built_pivot(3), as_built_pivot(3)
+    assert a == b
+    assert as_built_pivot(4).thickness != a.thickness
+    assert a.nominal_stiffness == pytest.approx(pivot_stiffness())
+    assert a.stiffness == pytest.approx(a.nominal_stiffness * (a.thickness / TABLE2.t) ** 3)
+    assert a.deviation == pytest.approx((a.thickness / TABLE2.t) ** 3 - 1)
+    t = np.array([as_built_pivot(s).thickness for s in range(4000)]) - TABLE2.t
+    assert np.all(np.abs(t) <= tol)
+    assert abs(t.mean()) < 0.05 * tol
+    # a normal of sigma tol/2 truncated at 2 sigma has a standard deviation 0.88 sigma
+    assert t.std() == pytest.approx(0.88 * tol / 2, rel=0.05)
+    exact = as_built_pivot(0, tolerance=0.0)
+    assert exact.thickness == TABLE2.t and exact.deviation == 0.0
+    for bad in (dict(seed=-1), dict(seed=1.5), dict(tolerance=-1e-6), dict(tolerance=2e-3)):
+        with pytest.raises(ValueError):
+            as_built_pivot(**bad)
