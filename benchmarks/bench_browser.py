@@ -1,0 +1,84 @@
+"""Slider latency in the browser: key press to the new image in the page, per slider.
+
+JupyterLab runs each notebook in headless Chromium, driven by the browser tests' harness
+(``tests_browser/harness.py``). For every slider of every gain panel: 2 warm-up presses, then
+25 timed arrow-key presses (rightwards, turning back at the end of the range), each timed in the
+page from the keydown event to the moment every image of the panel has been replaced, loaded
+and is about to be painted (the next animation frame), kernel round trip and PNG rendering
+included. The panel settles between presses. Goal: median <= 100 ms, max <= 150 ms per slider.
+
+Prints the figures; asserts nothing. Without Chromium it says so and stops.
+"""
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests_browser"))
+
+import harness  # noqa: E402
+
+WARMUP, MOVES = 2, 25
+GOAL_MEDIAN_MS, GOAL_MAX_MS = 100.0, 150.0
+
+
+def slider_latencies(session, cell, k, moves=MOVES, warmup=WARMUP):
+    times, direction = [], "ArrowRight"
+    while len(times) < moves:
+        state = session.slider_state(cell, k)
+        if direction == "ArrowRight" and state["now"] >= state["max"] - 1e-12:
+            direction = "ArrowLeft"
+        elif direction == "ArrowLeft" and state["now"] <= state["min"] + 1e-12:
+            direction = "ArrowRight"
+        session.settle(cell)
+        time.sleep(0.1)
+        ms = session.timed_press(cell, k, direction)
+        if ms is None:
+            raise harness.HarnessError(f"no new image after a key press on slider {k} of the "
+                                       f"panel in cell {cell}")
+        if warmup:
+            warmup -= 1
+        else:
+            times.append(ms)
+    return times
+
+
+def main():
+    try:
+        harness.chromium_path()
+        import playwright  # noqa: F401  (make bench installs it: the browser extra)
+    except (harness.HarnessError, ImportError) as exc:
+        print(f"skipped: {exc}")
+        return
+    rows = []
+    with harness.LabServer() as lab, harness.Browser() as browser:
+        for nb in harness.notebooks_to_test():
+            session = harness.NotebookSession(lab, browser, nb)
+            try:
+                session.open()
+                session.run_all()
+                for n, cell in enumerate(session.panels(), 1):
+                    session.panel_root(cell).scroll_into_view_if_needed()
+                    for k, label in enumerate(session.slider_labels(cell)):
+                        t = slider_latencies(session, cell, k)
+                        med, mx = statistics.median(t), max(t)
+                        ok = med <= GOAL_MEDIAN_MS and mx <= GOAL_MAX_MS
+                        rows.append((nb.stem, n, label, med, mx, ok))
+                        print(f"{nb.stem} panel {n} (cell {cell}) slider {label}: {len(t)} key "
+                              f"presses, key press to new image: median {med:.0f} ms, "
+                              f"90th percentile {statistics.quantiles(t, n=10)[-1]:.0f} ms, "
+                              f"max {mx:.0f} ms (goal: median <= {GOAL_MEDIAN_MS:.0f} ms, "
+                              f"max <= {GOAL_MAX_MS:.0f} ms: {'met' if ok else 'MISSED'})",
+                              flush=True)
+            finally:
+                session.close()
+    if rows:
+        missed = [r for r in rows if not r[5]]
+        print(f"browser latency: {len(rows) - len(missed)} of {len(rows)} sliders meet the goal"
+              + ("" if not missed else "; missed: " + ", ".join(f"{r[0]} panel {r[1]} {r[2]}"
+                                                                 for r in missed)))
+
+
+if __name__ == "__main__":
+    main()
