@@ -12,6 +12,15 @@ The function takes the gains as keyword arguments and returns what to draw:
 * a figure, or a list of figures, for anything else: each move renders them to PNG and closes
   them, so nothing accumulates however long a student plays.
 
+Each slider moves over notches: geometric for a log-scale gain, evenly spaced otherwise, at
+most :data:`MAX_PRESSES` steps from end to end unless the gain asks for a finer step, so the
+arrow keys cross a range of several decades in a few dozen presses. Beside each slider its
+value is written with its unit to three significant figures (``0.490 V/rad``,
+``1.00×10⁻⁵ V·s/rad``). The sliders of a panel share one description width and one length,
+so their tracks line up. A slider starts at the gain's exact value and keeps it until it is
+moved; :attr:`GainPanel.defaults` keeps the starting values for cells that need them after a
+student has played.
+
 Executed headless (``HANDSON_LAB_HEADLESS=1``, as ``make test`` and ``make html`` set it), a panel
 draws its default state once as an ordinary output and returns; nothing waits for a slider.
 """
@@ -28,11 +37,19 @@ from typing import Callable, Mapping, Sequence
 import control
 import ipywidgets as W
 import numpy as np
+import traitlets
 from matplotlib.figure import Figure
 
-from .plots import LoopView
+from .plots import LoopView, format_quantity
 
-__all__ = ["Gain", "GainPanel", "gain_panel", "grid_panel", "is_headless", "render_png"]
+__all__ = ["Gain", "GainSlider", "GainPanel", "gain_panel", "grid_panel", "is_headless",
+           "render_png", "MAX_PRESSES"]
+
+#: Key presses (one notch each) that take a slider from one end to the other, at most, when
+#: the gain does not set its own step.
+MAX_PRESSES = 50
+#: Length of every slider, description included, so that the tracks of a panel line up.
+SLIDER_WIDTH = "440px"
 
 
 def is_headless() -> bool:
@@ -42,7 +59,13 @@ def is_headless() -> bool:
 
 @dataclass(frozen=True)
 class Gain:
-    """A slider's range: ``min <= value <= max`` (in ``unit``); ``log`` for a log-scale slider."""
+    """A slider's range: ``min <= value <= max`` (in ``unit``); ``log`` for a log-scale slider.
+
+    ``step`` is the distance between notches: in decades for a log-scale slider (0.1: ten
+    notches a decade), in ``unit`` otherwise. By default it is the smallest round step (1, 2,
+    2.5 or 5 times a power of ten) that crosses the range in at most :data:`MAX_PRESSES` notches.
+    ``description`` replaces the gain's name beside the slider.
+    """
 
     min: float
     max: float
@@ -63,6 +86,29 @@ class Gain:
             raise ValueError(f"Gain: value {self.value} is outside [{self.min}, {self.max}]")
         if self.log and self.min <= 0:
             raise ValueError(f"Gain: a log slider needs min > 0, got {self.min}")
+        if self.step is not None and not (isinstance(self.step, (int, float))
+                                          and math.isfinite(self.step) and self.step > 0):
+            raise ValueError(f"Gain.step must be a positive number, got {self.step!r}")
+
+    def notches(self) -> np.ndarray:
+        """The values the slider stops at (in ``unit``), ``min`` first and ``max`` last."""
+        lo, hi = (math.log10(self.min), math.log10(self.max)) if self.log else (self.min,
+                                                                                self.max)
+        step = self.step or _round_step((hi - lo) / MAX_PRESSES)
+        n = max(1, math.ceil((hi - lo) / step - 1e-9))
+        x = np.minimum(lo + step * np.arange(n + 1), hi)  # the last interval may be shorter
+        values = 10.0**x if self.log else x
+        values[0], values[-1] = self.min, self.max
+        return values
+
+
+def _round_step(at_least: float) -> float:
+    """The smallest of 1, 2, 2.5, 5 times a power of ten that is >= ``at_least``."""
+    decade = 10.0 ** math.floor(math.log10(at_least))
+    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if m * decade >= at_least * (1 - 1e-12):
+            return m * decade
+    raise AssertionError("unreachable")
 
 
 def _as_gain(name, spec) -> Gain:
@@ -90,6 +136,84 @@ def _close(fig):
     plt.close(fig)  # harmless for a Figure that pyplot never managed
 
 
+class GainSlider(W.HBox):
+    """One gain: a slider over its notches and a readout of the value with its unit.
+
+    ``value`` is the gain in its unit (not the notch index): set it from Python to any value in
+    range (it is kept exactly, and the slider goes to the nearest notch); moving the slider
+    sets it to the notch's value. Observe ``value`` to follow the gain.
+
+    Parameters
+    ----------
+    name : str
+        The gain's name (shown unless ``gain.description`` replaces it).
+    gain : Gain
+    notches : array, optional
+        The values the slider stops at; default ``gain.notches()``.
+    description_width, readout_width : str
+        CSS widths, shared by the sliders of a panel so that their tracks line up.
+    continuous_update : bool
+        Follow the slider while it is dragged, not only where it is released.
+    """
+
+    value = traitlets.Float()
+
+    def __init__(self, name: str, gain: Gain, *, notches=None, description_width: str = "4em",
+                 readout_width: str = "12em", continuous_update: bool = True):
+        self.gain_name, self.gain = name, gain
+        self.notches = np.asarray(gain.notches() if notches is None else notches, dtype=float)
+        self._moving = False
+        n = self.notches.size - 1
+        self.slider = W.IntSlider(
+            value=self._nearest(gain.value), min=0, max=n, step=1, readout=False,
+            description=gain.description or name, continuous_update=continuous_update,
+            style={"description_width": description_width},
+            layout=W.Layout(width=SLIDER_WIDTH),
+            tooltip=(f"{format_quantity(gain.min, gain.unit)} to "
+                     f"{format_quantity(gain.max, gain.unit)}, {n} steps"
+                     + (" (log scale)" if gain.log else "")))
+        self.readout = W.Label(layout=W.Layout(width=readout_width, margin="0 0 0 0.8em"))
+        super().__init__(children=[self.slider, self.readout])
+        self.value = float(gain.value)
+        self._show()
+        self.slider.observe(self._moved, names="value")
+
+    def _nearest(self, v: float) -> int:
+        if self.gain.log:
+            return int(np.argmin(np.abs(np.log(self.notches) - math.log(v))))
+        return int(np.argmin(np.abs(self.notches - v)))
+
+    @traitlets.validate("value")
+    def _clip(self, proposal):
+        v = float(proposal["value"])
+        if not math.isfinite(v):
+            raise traitlets.TraitError(f"gain {self.gain_name!r}: {v!r} is not a finite number")
+        return min(max(v, self.gain.min), self.gain.max)
+
+    @traitlets.observe("value")
+    def _follow(self, change):
+        if hasattr(self, "slider") and not self._moving:
+            self._moving = True
+            try:
+                self.slider.value = self._nearest(change["new"])
+            finally:
+                self._moving = False
+        self._show()
+
+    def _moved(self, change):
+        if self._moving:
+            return
+        self._moving = True
+        try:
+            self.value = float(self.notches[change["new"]])
+        finally:
+            self._moving = False
+
+    def _show(self):
+        if hasattr(self, "readout"):
+            self.readout.value = format_quantity(self.value, self.gain.unit)
+
+
 class GainPanel:
     """Sliders for named gains and the figures they drive.
 
@@ -101,33 +225,67 @@ class GainPanel:
         magnitude), a Figure, or a sequence of Figures.
     dpi : int
         Resolution of the rendered images (lower is faster).
+    continuous_update : bool
+        Redraw while a slider is dragged, not only where it is released.
     ylabel : str
         Label of the step response's axis, when ``draw`` returns a system.
     view : object, optional
         Something with ``update(result, label) -> Figure`` that redraws a persistent figure
         from what ``draw`` returns (e.g. :class:`handson_lab.plots.TraceView` for robot step
         tests); by default a system goes to a :class:`~handson_lab.plots.LoopView`.
+    gain_scale : {"dB", "log"}
+        The default view's Bode magnitude: in dB (compared with the −3 dB line) or |T| on a
+        log axis.
+    notches : mapping of name -> array, optional
+        The values a gain's slider stops at, instead of ``Gain.notches()`` (``grid_panel``
+        passes its grids).
 
     Attributes
     ----------
     values : dict
         The current gains; read them in a later cell to carry a tuned value on.
+    defaults : dict
+        The gains the panel started at (they do not move with the sliders).
+    sliders : dict of GainSlider
+        ``sliders[name].value`` is the gain in its unit.
+
+    See Also
+    --------
+    grid_panel : sliders over precomputed results.
     """
 
     def __init__(self, gains: Mapping[str, Gain | tuple], draw: Callable[..., Figure |
                  Sequence[Figure]], *, dpi: int = 72, continuous_update: bool = True,
-                 ylabel: str = "output / reference", view=None):
+                 ylabel: str = "output / reference", view=None, gain_scale: str = "dB",
+                 notches: Mapping[str, Sequence[float]] | None = None):
         if not callable(draw):
             raise TypeError(f"draw must be a function of the gains, got {draw!r}")
         if not gains:
             raise ValueError("a gain panel needs at least one gain")
         self.gains = {name: _as_gain(name, spec) for name, spec in gains.items()}
+        notches = dict(notches or {})
+        unknown = set(notches) - set(self.gains)
+        if unknown:
+            raise KeyError(f"notches for {', '.join(sorted(unknown))}: the panel has no such "
+                           f"gain ({', '.join(self.gains)})")
         self.draw = draw
         self.dpi = dpi
         self.ylabel = ylabel
+        self.gain_scale = gain_scale
         self._view = view
-        self.sliders = {name: self._slider(name, g, continuous_update)
-                        for name, g in self.gains.items()}
+        # One description width and one readout width for the panel: aligned tracks.
+        names = {name: g.description or name for name, g in self.gains.items()}
+        description_width = f"{max(len(s) for s in names.values()) * 0.7 + 1.5:.1f}em"
+        sliders = {}
+        for name, g in self.gains.items():
+            sliders[name] = GainSlider(name, g, notches=notches.get(name),
+                                       continuous_update=continuous_update,
+                                       description_width=description_width)
+        longest = max(len(format_quantity(v, s.gain.unit)) for s in sliders.values()
+                      for v in s.notches)
+        for s in sliders.values():
+            s.readout.layout.width = f"{longest * 0.6 + 1:.1f}em"
+        self.sliders = sliders
         self.images: list[W.Image] = []
         self.message = W.HTML()
         self.figure_box = W.HBox()
@@ -138,39 +296,25 @@ class GainPanel:
         self.pngs: list[bytes] = []
         self.redraw()
 
-    @staticmethod
-    def _slider(name, g: Gain, continuous_update):
-        label = g.description or name
-        style = {"description_width": "initial"}
-        layout = W.Layout(width="520px")
-        if g.log:
-            s = W.FloatLogSlider(value=g.value, base=10, min=math.log10(g.min),
-                                 max=math.log10(g.max), step=g.step or 0.01,
-                                 description=f"{label}", readout_format=".4g", style=style,
-                                 layout=layout, continuous_update=continuous_update)
-        else:
-            s = W.FloatSlider(value=g.value, min=g.min, max=g.max,
-                              step=g.step or (g.max - g.min) / 200, description=f"{label}",
-                              readout_format=".4g", style=style, layout=layout,
-                              continuous_update=continuous_update)
-        if g.unit:
-            s.description = f"{label} ({g.unit})"
-        return s
-
     @property
     def values(self) -> dict[str, float]:
         return {name: float(s.value) for name, s in self.sliders.items()}
 
+    @property
+    def defaults(self) -> dict[str, float]:
+        return {name: float(g.value) for name, g in self.gains.items()}
+
     def set(self, **values: float) -> None:
-        """Move sliders programmatically (one redraw per slider moved)."""
+        """Move sliders programmatically (one redraw per slider moved); each gain keeps the
+        exact value given, the slider shows the nearest notch."""
         for name, v in values.items():
             if name not in self.sliders:
                 raise KeyError(f"no gain {name!r}; the panel has {', '.join(self.sliders)}")
             self.sliders[name].value = v
 
     def _label(self) -> str:
-        return ", ".join(f"{k} = {v:.4g}" + (f" {self.gains[k].unit}" if self.gains[k].unit
-                                             else "") for k, v in self.values.items())
+        return ", ".join(f"{k} = {format_quantity(v, self.gains[k].unit)}"
+                         for k, v in self.values.items())
 
     def _on_change(self, _change):
         self.redraw()
@@ -185,7 +329,7 @@ class GainPanel:
                                   + "</pre>")
             return self.pngs
         if isinstance(figs, control.LTI) and self._view is None:
-            self._view = LoopView(ylabel=self.ylabel)
+            self._view = LoopView(ylabel=self.ylabel, gain_scale=self.gain_scale)
         if self._view is not None:
             self.pngs = [render_png(self._view.update(figs, self._label()), self.dpi)]
         else:
@@ -236,7 +380,7 @@ def grid_panel(grids: Mapping[str, Sequence[float]], result_at: Callable, *,
     values : mapping, optional
         Starting gains (snapped to the nearest grid point); default the grids' middles.
     units : mapping, optional
-        Units shown beside the slider names.
+        Units shown beside the values.
     view : object
         ``update(result, label) -> Figure`` (for example :class:`handson_lab.plots.TraceView`).
     """
@@ -264,4 +408,4 @@ def grid_panel(grids: Mapping[str, Sequence[float]], result_at: Callable, *,
     def draw(**v):
         return result_at(*(nearest(name, v[name]) for name in arrays))
 
-    return GainPanel(gains, draw, view=view, **kwargs)
+    return GainPanel(gains, draw, view=view, notches=arrays, **kwargs)

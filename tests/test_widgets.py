@@ -1,17 +1,24 @@
+import math
 import warnings
 
 import control
+import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
 from handson_lab import plots
-from handson_lab.widgets import Gain, GainPanel, gain_panel, is_headless
+from handson_lab.widgets import (MAX_PRESSES, Gain, GainPanel, GainSlider, gain_panel,
+                                 grid_panel, is_headless)
 
 G = control.tf([11214.7], [1, 366.9, 0])
 
 
 def closed_loop(Kp, Kd):
     return control.feedback(control.tf([Kd, Kp], [1]) * G, 1)
+
+
+def _plain(text):
+    return text.replace("\N{NO-BREAK SPACE}", " ")
 
 
 def test_headless_switch_is_set_by_the_suite():
@@ -60,7 +67,8 @@ def test_figure_returning_draw_and_failing_draw():
 
 @pytest.mark.parametrize("spec, match", [((1, 0, 0.5), "below"), ((0, 1, 2), "outside"),
                                          ((0, 1, 0.5, "", True), "log"),
-                                         (("a", 1, 0.5), "finite")])
+                                         (("a", 1, 0.5), "finite"),
+                                         ((0, 1, 0.5, "", False, -0.1), "step")])
 def test_bad_gain_ranges(spec, match):
     with pytest.raises(ValueError, match=match):
         Gain(*spec)
@@ -76,6 +84,9 @@ def test_bad_panel_arguments():
     panel = GainPanel({"Kp": (0.1, 1, 0.5), "Kd": (0, 0.01, 0.001)}, closed_loop)
     with pytest.raises(KeyError, match="Kx"):
         panel.set(Kx=1)
+    with pytest.raises(KeyError, match="Kx"):
+        GainPanel({"Kp": (0.1, 1, 0.5), "Kd": (0, 0.01, 0.001)}, closed_loop,
+                  notches={"Kx": [1, 2]})
 
 
 def test_panel_with_a_custom_view_redraws_in_place():
@@ -91,14 +102,10 @@ def test_panel_with_a_custom_view_redraws_in_place():
     panel = GainPanel({"k": Gain(1, 10, 2, unit="V")}, lambda k: k * 10, view=view)
     panel.set(k=4)
     assert [r for r, _ in view.seen] == [20.0, 40.0]
-    assert view.seen[-1][1] == "k = 4 V" and len(panel.pngs) == 1
+    assert _plain(view.seen[-1][1]) == "k = 4.00 V" and len(panel.pngs) == 1
 
 
 def test_grid_panel_snaps_to_the_grid_and_looks_results_up():
-    import numpy as np
-
-    from handson_lab.widgets import grid_panel
-
     a, b = np.geomspace(1, 100, 5), np.geomspace(0.1, 10, 3)
     seen = []
 
@@ -111,5 +118,92 @@ def test_grid_panel_snaps_to_the_grid_and_looks_results_up():
     assert seen[-1] == (2, 1)  # 12 -> the grid's 10; b defaults to its middle
     panel.set(a=100.0, b=0.1)
     assert seen[-1] == (4, 0)
+    # one notch per grid point, exactly the grid's gains
+    np.testing.assert_array_equal(panel.sliders["a"].notches, a)
+    panel.sliders["b"].slider.value = 2  # a key press to the last notch
+    assert panel.values["b"] == b[2] and seen[-1] == (4, 2)
     with pytest.raises(ValueError, match="geometric"):
         grid_panel({"a": [1, 2, 5]}, lambda i: i, view=View())
+
+
+# --- sliders a student can use -----------------------------------------------------------------
+
+def test_a_gain_over_several_decades_is_crossed_in_a_few_dozen_presses():
+    # Module 1's pre-lab PD panel: Kp over 6.5 decades, Kd over 4.
+    for g in (Gain(1e-3, 3e3, 0.49, unit="V/rad", log=True),
+              Gain(1e-5, 1e-1, 1.34e-3, unit="V·s/rad", log=True)):
+        s = GainSlider("K", g)
+        presses = s.slider.max - s.slider.min  # one notch per arrow-key press
+        assert 20 <= presses <= MAX_PRESSES
+        assert s.notches[0] == g.min and s.notches[-1] == g.max
+        ratios = s.notches[1:-1] / s.notches[:-2]
+        np.testing.assert_allclose(ratios, ratios[0], rtol=1e-12)  # geometric notches
+    # a linear gain too, in round steps
+    notches = Gain(1, 10, 2).notches()
+    assert notches.size - 1 <= MAX_PRESSES
+    np.testing.assert_allclose(np.diff(notches), 0.2)
+
+
+def test_an_explicit_step_is_kept():
+    notches = Gain(1, 1000, 10, log=True, step=0.1).notches()
+    assert notches.size == 31
+    np.testing.assert_allclose(notches, np.logspace(0, 3, 31), rtol=1e-12)
+
+
+def test_the_readout_gives_value_and_unit_readably_at_every_notch():
+    s = GainSlider("Kd", Gain(1e-5, 1e-1, 1.34e-3, unit="V·s/rad", log=True))
+    assert _plain(s.readout.value) == "0.00134 V·s/rad"
+    texts = []
+    for k in range(s.slider.max + 1):
+        s.slider.value = k
+        text = _plain(s.readout.value)
+        texts.append(text)
+        number = text.removesuffix(" V·s/rad")
+        assert "e" not in number and len(number) <= 10, text
+        # three significant figures, and the value it stands for is the gain's
+        value = float(number.replace("×10", "e").translate(str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹",
+                                                                          "-0123456789")))
+        assert value == pytest.approx(s.value, rel=5e-3)
+    assert texts[0] == "1.00×10⁻⁵ V·s/rad" and texts[-1] == "0.100 V·s/rad"
+    assert not s.slider.readout  # the slider's own readout (no unit, ".4g") is replaced
+
+
+def test_the_sliders_of_a_panel_line_up():
+    panel = GainPanel({"Kp": Gain(1e-3, 3e3, 0.49, unit="V/rad", log=True),
+                       "Kd": Gain(1e-5, 1e-1, 1.34e-3, unit="V·s/rad", log=True),
+                       "gain": (0, 1, 0.5)}, lambda **k: Figure())
+    sliders = list(panel.sliders.values())
+    assert len({s.slider.style.description_width for s in sliders}) == 1
+    assert len({s.slider.layout.width for s in sliders}) == 1
+    assert len({s.readout.layout.width for s in sliders}) == 1
+    # the description is the name alone; the unit is in the readout
+    assert [s.slider.description for s in sliders] == ["Kp", "Kd", "gain"]
+
+
+def test_a_slider_keeps_the_exact_starting_value_until_it_moves():
+    Kp = 0.491538  # not on a notch
+    panel = GainPanel({"Kp": Gain(1e-3, 3e3, Kp, unit="V/rad", log=True)},
+                      lambda Kp: control.feedback(Kp * G, 1))
+    s = panel.sliders["Kp"]
+    assert panel.values == {"Kp": Kp} == panel.defaults
+    # the browser echoes the notch it shows: the same index, no change
+    s.slider.value = s.slider.value
+    assert panel.values == {"Kp": Kp}
+    pngs = panel.pngs
+    s.slider.value += 1  # a key press
+    assert panel.values["Kp"] == s.notches[s.slider.value] > Kp
+    assert panel.pngs != pngs and panel.defaults == {"Kp": Kp}
+    panel.set(Kp=2.0)  # from Python: exact, the slider at the nearest notch
+    assert panel.values["Kp"] == 2.0
+    assert abs(math.log(s.notches[s.slider.value] / 2.0)) <= 0.5 * math.log(
+        s.notches[1] / s.notches[0]) + 1e-12
+    panel.set(Kp=1e9)  # out of range: held at the end
+    assert panel.values["Kp"] == 3e3 and s.slider.value == s.slider.max
+
+
+def test_a_move_redraws_once():
+    draws = []
+    panel = GainPanel({"k": Gain(1, 10, 2)}, lambda k: draws.append(k) or Figure())
+    panel.sliders["k"].slider.value = 10  # notch 10: 3.0
+    panel.set(k=7.3)
+    assert draws == [2.0, 3.0, 7.3]
