@@ -2,12 +2,31 @@
 
 In a solution notebook, ``record("m1.J_eq", J_eq, unit="kg*m^2", note="...")`` shows the result
 and registers it. ``handson-lab key`` executes the solution notebooks and writes every recorded
-result as ``answer-key.json``, ``answer-key.md`` and ``answer-key.csv`` (key, exercise, value,
-unit, note): what pre-lab reports are graded against.
+result as ``answer-key.json``, ``answer-key.md`` and ``answer-key.csv``: what pre-lab reports are
+graded against, listed in the order of the handout's exercises.
 
 Values are SI. Numbers, lists of numbers (polynomial coefficients, highest power first) and
 complex numbers (poles) are accepted; in JSON a complex number is ``{"re": .., "im": ..}`` and an
 infinite value is the string ``"inf"`` (JSON has no infinity). :func:`load_key` undoes both.
+
+What grading needs is recorded where the notebook computes it: a tolerance (``rtol``,
+``atol``), the points, the other readings of the handout that are accepted
+(``alternatives={"Jg reflected through rg^2": J_b}``), and whether the value is *given* (stated
+in the handout or set as a parameter, like a 15 rad/s target, so that finding it in the student
+edition is no leak). A submission's own ``record`` calls are data only: the grader
+(:mod:`handson_lab.grading`) uses their key and value and nothing else.
+
+The key file (``answer-key.json``) is an object::
+
+    {"format": "handson-lab answer key 2",
+     "answers": [{"key", "exercise", "value", "unit", "handout_value", "handout_unit",
+                  "note", "rtol", "atol", "points", "given",
+                  "alternatives": [{"reading", "value"}]}, ...],
+     "by_hand": [{"module", "grade_id", "exercise", "points"}, ...]}
+
+``answers`` is in handout order; ``by_hand`` lists the prose answers (nbgrader Markdown answer
+cells of the solution notebooks, see :mod:`handson_lab.student`), which a person grades.
+:func:`read_key` reads this and the older plain list of answers.
 """
 
 from __future__ import annotations
@@ -19,20 +38,33 @@ import math
 import numbers
 import os
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
-__all__ = ["Answer", "record", "recorded", "clear", "write_key", "load_key",
-           "EXPECTED_KEYS", "missing_keys", "ANSWERS_ENV"]
+__all__ = ["Answer", "ByHand", "record", "recorded", "clear", "write_key", "load_key",
+           "read_key", "handout_order", "handout_value", "exercise_rank", "EXPECTED_KEYS",
+           "missing_keys",
+           "ANSWERS_ENV", "DEFAULT_RTOL", "KEY_FORMAT", "GRADING_ARGUMENTS", "KEY_PATTERN"]
 
 #: When set, :func:`record` also appends each result to this file (JSON lines); the key command
-#: sets it for the notebooks it executes.
+#: and the grader set it for the notebooks they execute.
 ANSWERS_ENV = "HANDSON_LAB_ANSWERS"
 
-_KEY = re.compile(r"^m[1-6](\.[A-Za-z0-9_]+)+$")
+#: Default relative tolerance: three significant figures, as a report gives a number.
+DEFAULT_RTOL = 1e-2
+
+#: The ``format`` field of the key file this module writes.
+KEY_FORMAT = "handson-lab answer key 2"
+
+#: Arguments of :func:`record` that are for the instructor only: the student edition drops them.
+GRADING_ARGUMENTS = ("note", "alternatives", "rtol", "atol", "points", "given")
+
+#: What a key looks like: ``m<module>.<name>[.<name>...]``.
+KEY_PATTERN = re.compile(r"^m[1-6](\.[A-Za-z0-9_]+)+$")
+_KEY = KEY_PATTERN
 
 #: The keys each module's notebook must record: the answer key's contract with instructors.
 EXPECTED_KEYS: dict[str, tuple[str, ...]] = {
@@ -58,16 +90,69 @@ EXPECTED_KEYS: dict[str, tuple[str, ...]] = {
     ),
 }
 
+#: SI unit -> the unit the handout prints such values in (a key of ``params.UNITS``, or a power
+#: of one, "mm^4"). Units not listed are printed in SI by the handout too.
+_HANDOUT_UNIT = {
+    "kg*m^2": "gr-cm^2", "s": "ms", "N*m/rad": "N-mm/rad", "N*m*s/rad": "N-mm-s/rad",
+    "N*m/A": "mN-m/A", "H": "mH", "m": "mm", "m^4": "mm^4", "Pa": "N/mm^2",
+}
+
 
 @dataclass(frozen=True)
 class Answer:
-    """One recorded result. ``value`` is JSON-ready (see the module docstring)."""
+    """One recorded result. ``value`` and the alternatives' values are JSON-ready.
+
+    Attributes
+    ----------
+    key, value, unit, note, exercise :
+        See :func:`record`.
+    rtol, atol : float
+        A value ``got`` passes if ``|got - value| <= atol + rtol * |value|`` (element-wise for
+        lists; see :func:`handson_lab.grading.compare`).
+    points : float
+        What the key is worth.
+    given : bool
+        The value is stated in the handout or set as a parameter: not searched for as a leak.
+    alternatives : tuple of dict
+        ``{"reading": str, "value": ...}``: other accepted readings of the handout.
+    handout_unit : str
+        The unit the handout would print it in ("" for the SI unit itself).
+    """
 
     key: str
     value: Any
     unit: str
     note: str
     exercise: str
+    rtol: float = DEFAULT_RTOL
+    atol: float = 0.0
+    points: float = 1.0
+    given: bool = False
+    alternatives: tuple = ()
+    handout_unit: str = ""
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Answer":
+        """An answer from its JSON form, ignoring fields this version does not know."""
+        known = {f.name for f in fields(cls)}
+        d = {k: v for k, v in d.items() if k in known}
+        d["alternatives"] = tuple(d.get("alternatives") or ())
+        return cls(**d)
+
+    @property
+    def module(self) -> str:
+        """``"m1"`` for ``"m1.J_eq"``."""
+        return self.key.split(".", 1)[0]
+
+
+@dataclass(frozen=True)
+class ByHand:
+    """A prose answer that a person grades: a Markdown answer cell of a solution notebook."""
+
+    module: str
+    grade_id: str
+    exercise: str
+    points: float
 
 
 _RECORDS: dict[str, Answer] = {}
@@ -75,6 +160,8 @@ _RECORDS: dict[str, Answer] = {}
 
 def _encode(value):
     """A JSON-ready copy of ``value``; raises ValueError for NaN and for non-numbers."""
+    if getattr(type(value), "_handson_unsolved", False):  # a student-edition placeholder
+        raise NotImplementedError(value.message)
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if isinstance(value, (list, tuple)):
@@ -131,8 +218,45 @@ def _fmt(v) -> str:
     return f"{v:.6g}"
 
 
+def _unit_factor(unit: str) -> float:
+    """Factor from ``unit`` to SI, from ``params.UNITS`` (powers like "mm^4" included)."""
+    from .params import UNITS
+
+    if unit in UNITS:
+        return UNITS[unit][0]
+    base, _, power = unit.rpartition("^")
+    if base in UNITS and power.isdigit():
+        return UNITS[base][0] ** int(power)
+    raise ValueError(f"unknown unit {unit!r}")
+
+
+def handout_value(value, unit: str, handout_unit: str = ""):
+    """``(value, unit)`` in the handout's unit for an SI ``value`` (JSON-ready, as recorded).
+
+    ``handout_unit`` defaults to the unit the handout prints such values in ("gr-cm^2" for
+    kg*m^2, "ms" for s, ...); where it prints SI, the value comes back unchanged.
+    """
+    target = handout_unit or _HANDOUT_UNIT.get(unit.replace("·", "*"), "")
+    if not target or target == unit:
+        return value, unit
+    factor = 1.0 / _unit_factor(target)
+
+    def scale(v):
+        if isinstance(v, list):
+            return [scale(x) for x in v]
+        if isinstance(v, dict):
+            return {"re": scale(v["re"]), "im": scale(v["im"])}
+        if isinstance(v, str):  # "inf"
+            return v
+        return float(f"{v * factor:.12g}")  # no 0.33299999999999996 for 1/3
+
+    return scale(value), target
+
+
 def record(key: str, value, *, unit: str, note: str = "", exercise: str | None = None,
-           show: bool = True) -> None:
+           show: bool = True, rtol: float = DEFAULT_RTOL, atol: float = 0.0,
+           points: float = 1.0, given: bool = False,
+           alternatives: dict[str, Any] | None = None, handout_unit: str = "") -> None:
     """Register a result under ``key`` and show it in the notebook.
 
     Parameters
@@ -147,6 +271,23 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
         What the grader should know (a reading, a convention).
     exercise : str, optional
         Where in the handout the result belongs, e.g. ``"pre-lab 6"``.
+    rtol, atol : float
+        Tolerance of the grader: ``|got - value| <= atol + rtol * |value|``. Give ``atol`` for
+        a value that may be zero (an overshoot, a pole at the origin).
+    points : float
+        What the key is worth in a report (0: recorded for information only).
+    given : bool
+        The value is stated in the handout or is a parameter of the exercise (a target such as
+        a 15 rad/s bandwidth): the student edition may show it.
+    alternatives : dict, optional
+        ``{reading: value}``: other readings of the handout that the grader accepts in full,
+        each named by what it reads differently (``"Jg at the gearhead output, reflected"``).
+    handout_unit : str
+        The unit to show beside SI, when not the handout's usual one for ``unit``.
+
+    See Also
+    --------
+    handson_lab.grading.compare : how a submitted value is compared with the key.
 
     Recording the same key again replaces the earlier value (re-running a cell is normal).
     """
@@ -154,11 +295,19 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
         raise ValueError(f"answer key {key!r} must look like 'm1.name' or 'm1.group.name'")
     if not isinstance(unit, str) or not unit:
         raise ValueError(f"answer {key!r}: unit must be a non-empty string ('-' if none)")
+    for name, tol in (("rtol", rtol), ("atol", atol), ("points", points)):
+        if not isinstance(tol, numbers.Real) or not tol >= 0:
+            raise ValueError(f"answer {key!r}: {name} must be a number >= 0, not {tol!r}")
     try:
         encoded = _encode(value)
+        alts = tuple({"reading": str(reading), "value": _encode(v)}
+                     for reading, v in (alternatives or {}).items())
+        handout_value(encoded, unit, handout_unit)  # an unknown handout unit fails here
     except ValueError as exc:
         raise ValueError(f"answer {key!r}: {exc}") from None
-    ans = Answer(key, encoded, unit, note, exercise or _exercise_from_key(key))
+    ans = Answer(key, encoded, unit, note, exercise or _exercise_from_key(key),
+                 rtol=float(rtol), atol=float(atol), points=float(points), given=bool(given),
+                 alternatives=alts, handout_unit=handout_unit)
     _RECORDS[key] = ans
     path = os.environ.get(ANSWERS_ENV)
     if path:
@@ -168,8 +317,15 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
         _show(ans)
 
 
+def _with_handout(value, unit: str, handout_unit: str = "") -> str:
+    hv, hu = handout_value(value, unit, handout_unit)
+    text = f"{_fmt(value)} {unit}"
+    return text if hu == unit else f"{text} ({_fmt(hv)} {hu})"
+
+
 def _show(ans: Answer) -> None:
-    text = f"{ans.key} = {_fmt(ans.value)} {ans.unit}" + (f"   ({ans.note})" if ans.note else "")
+    text = f"{ans.key} = {_with_handout(ans.value, ans.unit, ans.handout_unit)}" + (
+        f"   ({ans.note})" if ans.note else "")
     try:
         from IPython import get_ipython
         from IPython.display import Markdown, display
@@ -179,8 +335,12 @@ def _show(ans: Answer) -> None:
     if get_ipython() is None:
         print(text)
         return
+    hv, hu = handout_value(ans.value, ans.unit, ans.handout_unit)
+    beside = "" if hu == ans.unit else f" ({_fmt(hv)} {hu})"
     note = f" — {ans.note}" if ans.note else ""
-    display(Markdown(f"**`{ans.key}`** = `{_fmt(ans.value)}` {ans.unit}{note}"))
+    alts = "".join(f"; also accepted, {a['reading']}: `{_fmt(a['value'])}`"
+                   for a in ans.alternatives)
+    display(Markdown(f"**`{ans.key}`** = `{_fmt(ans.value)}` {ans.unit}{beside}{note}{alts}"))
 
 
 def recorded() -> list[Answer]:
@@ -200,34 +360,112 @@ def missing_keys(answers: Iterable[Answer], modules: Iterable[str] | None = None
     return [k for m in modules for k in EXPECTED_KEYS.get(m, ()) if k not in have]
 
 
-def _markdown(answers: list[Answer]) -> str:
-    rows = ["| key | exercise | value | unit | note |", "|---|---|---|---|---|"]
-    for a in answers:
-        cells = [f"`{a.key}`", a.exercise, _fmt(a.value), a.unit, a.note]
-        rows.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
-    return "# HandsOn-SEA answer key\n\nValues in SI units.\n\n" + "\n".join(rows) + "\n"
+_EXERCISE = re.compile(r"^\s*(pre-?lab|lab)\s*(\d+)", re.I)
 
 
-def write_key(answers: Iterable[Answer], out_dir: str | os.PathLike) -> dict[str, Path]:
-    """Write the answer key as JSON, Markdown and CSV into ``out_dir``; return the paths."""
-    answers = sorted(answers, key=lambda a: a.key)
+def exercise_rank(module: str, exercise: str) -> tuple:
+    """Sort key of an exercise in the handout: module, pre-lab before lab, then the number."""
+    m = _EXERCISE.match(exercise)
+    part, number = ((0 if m.group(1).lower().startswith("pre") else 1), int(m.group(2))) \
+        if m else (2, 0)
+    return (module, part, number)
+
+
+def handout_order(answers: Iterable[Answer]) -> list[Answer]:
+    """``answers`` in the order of the handout's exercises; recording order within one."""
+    return sorted(answers, key=lambda a: exercise_rank(a.module, a.exercise))
+
+
+def _tolerance(a: Answer) -> str:
+    parts = [f"{a.rtol * 100:.3g} %"]
+    if a.atol:
+        parts.append(f"± {a.atol:.3g} {a.unit}")
+    return " + ".join(parts)
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def _markdown(answers: list[Answer], by_hand: list[ByHand]) -> str:
+    out = ["# HandsOn-SEA answer key", "",
+           "In the order of the handout's exercises. Values in SI units, with the handout's "
+           "units beside them (\"= SI\" where the handout prints SI). A value passes if "
+           "|got − value| ≤ atol + rtol·|value| (its tolerance), or if it matches an "
+           "accepted reading. *Given* values are stated in the handout or set as parameters.", ""]
+    modules = sorted({a.module for a in answers} | {b.module for b in by_hand})
+    for module in modules:
+        out += [f"## Module {module[1:]}", "",
+                "| key | exercise | value (SI) | unit | handout units | tolerance | points | "
+                "accepted readings | note |", "|---|---|---|---|---|---|---|---|---|"]
+        for a in (a for a in answers if a.module == module):
+            hv, hu = handout_value(a.value, a.unit, a.handout_unit)
+            beside = "= SI" if hu == a.unit else f"{_fmt(hv)} {hu}"
+            alts = "; ".join(f"{x['reading']}: {_fmt(x['value'])}" for x in a.alternatives)
+            points = f"{a.points:g}" + (" (given)" if a.given else "")
+            cells = [f"`{a.key}`", a.exercise, _fmt(a.value), a.unit, beside, _tolerance(a),
+                     points, alts or "—", a.note]
+            out.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+        hand = [b for b in by_hand if b.module == module]
+        if hand:
+            out += ["", "Graded by hand (prose answers):", "",
+                    "| grade id | exercise | points |", "|---|---|---|"]
+            out += [f"| `{b.grade_id}` | {b.exercise} | {b.points:g} |" for b in hand]
+        out.append("")
+    return "\n".join(out)
+
+
+def write_key(answers: Iterable[Answer], out_dir: str | os.PathLike,
+              by_hand: Iterable[ByHand] = ()) -> dict[str, Path]:
+    """Write the answer key as JSON, Markdown and CSV into ``out_dir``; return the paths.
+
+    Answers come out in handout order (:func:`handout_order`), each with its value in the
+    handout's units beside SI.
+    """
+    answers = handout_order(answers)
+    by_hand = sorted(by_hand, key=lambda b: exercise_rank(b.module, b.exercise))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": out / "answer-key.json", "md": out / "answer-key.md",
              "csv": out / "answer-key.csv"}
-    paths["json"].write_text(json.dumps([asdict(a) for a in answers], indent=2) + "\n",
-                             encoding="utf-8")
-    paths["md"].write_text(_markdown(answers), encoding="utf-8")
+    rows = []
+    for a in answers:
+        d = asdict(a)
+        d["handout_value"], d["handout_unit"] = handout_value(a.value, a.unit, a.handout_unit)
+        d["alternatives"] = list(a.alternatives)
+        rows.append(d)
+    doc = {"format": KEY_FORMAT, "answers": rows, "by_hand": [asdict(b) for b in by_hand]}
+    paths["json"].write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    paths["md"].write_text(_markdown(answers, by_hand), encoding="utf-8")
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["key", "exercise", "value", "unit", "note"])
-    for a in answers:
-        w.writerow([a.key, a.exercise, json.dumps(a.value), a.unit, a.note])
+    w.writerow(["key", "exercise", "value", "unit", "handout_value", "handout_unit", "rtol",
+                "atol", "points", "given", "alternatives", "note"])
+    for a, d in zip(answers, rows):
+        w.writerow([a.key, a.exercise, json.dumps(a.value), a.unit,
+                    json.dumps(d["handout_value"]), d["handout_unit"], a.rtol, a.atol,
+                    f"{a.points:g}", "yes" if a.given else "",
+                    json.dumps({x["reading"]: x["value"] for x in a.alternatives})
+                    if a.alternatives else "", a.note])
     paths["csv"].write_text(buf.getvalue(), encoding="utf-8")
     return paths
 
 
+def read_key(path: str | os.PathLike) -> tuple[list[Answer], list[ByHand]]:
+    """Read ``answer-key.json`` (this format or the older plain list) as answers and prose items.
+
+    Values stay JSON-ready (``"inf"``, ``{"re", "im"}``); :func:`load_key` decodes them.
+    """
+    data = json.loads(Path(path).read_text(encoding="utf-8"))
+    if isinstance(data, list):  # the first format: a list of answers, no grading fields
+        return [Answer.from_dict(d) for d in data], []
+    if not isinstance(data, dict) or "answers" not in data:
+        raise ValueError(f"{path}: not an answer key (no 'answers')")
+    by_hand = [ByHand(**{k: d[k] for k in ("module", "grade_id", "exercise", "points")})
+               for d in data.get("by_hand", [])]
+    return [Answer.from_dict(d) for d in data["answers"]], by_hand
+
+
 def load_key(path: str | os.PathLike) -> dict[str, Any]:
     """Read ``answer-key.json`` back as ``{key: value}`` with complex and inf restored."""
-    data = json.loads(Path(path).read_text(encoding="utf-8"))
-    return {d["key"]: _decode(d["value"]) for d in data}
+    return {a.key: _decode(a.value) for a in read_key(path)[0]}

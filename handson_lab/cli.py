@@ -2,11 +2,20 @@
 
 ``handson-lab key [NOTEBOOK ...] [--out DIR]`` executes the solution notebooks (copies in memory:
 the files on disk are never written) and writes the answer key from what they record.
+
+``handson-lab student [NOTEBOOK ...] --out DIR [--key KEY.json]`` writes the student edition of
+each notebook (see :mod:`handson_lab.student`); with ``--key``, it fails if an edition shows a
+value of its module's keys.
+
+``handson-lab grade SUBMISSION.ipynb|FOLDER ... --out DIR [--key KEY.json] [--timeout S]
+[--jobs N]`` runs and grades submissions (see :mod:`handson_lab.grading`). Without ``--key``,
+the key is made first from the solution notebooks, in a temporary folder.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
 import sys
@@ -16,11 +25,12 @@ from pathlib import Path
 from . import answers
 
 _MODULE = re.compile(r"^0?([1-6])_")
+_ROOT = Path(__file__).resolve().parents[1]
 
 
 def default_notebooks() -> list[Path]:
     """``notebooks/*.ipynb`` of the checkout this package runs from (or of the working dir)."""
-    for root in (Path.cwd(), Path(__file__).resolve().parents[1]):
+    for root in (Path.cwd(), _ROOT):
         found = sorted((root / "notebooks").glob("[0-9]*.ipynb"))
         if found:
             return found
@@ -33,17 +43,22 @@ def module_of(path: Path) -> str | None:
     return f"m{m.group(1)}" if m else None
 
 
+def _nbclient():
+    try:
+        import nbformat
+        from nbclient import NotebookClient
+    except ImportError:  # pragma: no cover - depends on the install
+        raise SystemExit("this command needs nbclient: pip install 'handson-lab[key]'")
+    return nbformat, NotebookClient
+
+
 def execute(path: Path, *, timeout: int = 600) -> list[str]:
     """Execute a notebook headless in its own folder, raising on the first failing cell.
 
     Returns what the cells wrote to stderr (warnings, mostly): a solution notebook should
     write nothing there.
     """
-    try:
-        import nbformat
-        from nbclient import NotebookClient
-    except ImportError:  # pragma: no cover - depends on the install
-        raise SystemExit("the key command needs nbclient: pip install 'handson-lab[key]'")
+    nbformat, NotebookClient = _nbclient()
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=timeout, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}})
@@ -58,7 +73,24 @@ def build_key(notebooks: list[Path], out: Path, *, timeout: int = 600
               ) -> tuple[list[answers.Answer], list[str]]:
     """Execute ``notebooks``, collect what they record, write the key into ``out``.
 
-    Returns the answers and the notebooks' stderr lines."""
+    The key also lists the notebooks' prose answers (nbgrader Markdown answer cells) for
+    grading by hand. Returns the answers and the notebooks' stderr lines.
+
+    Raises
+    ------
+    handson_lab.markup.MarkupError
+        If a notebook's solution markup has problems.
+    """
+    from . import markup
+
+    nbformat, _ = _nbclient()
+    by_hand = []
+    for nb in notebooks:
+        parsed = nbformat.read(nb, as_version=4)
+        problems = markup.check_markup(parsed, module_of(nb))
+        if problems:
+            raise markup.MarkupError(f"{nb.name}: " + "; ".join(problems))
+        by_hand += markup.prose_answers(parsed)
     with tempfile.TemporaryDirectory() as tmp:
         log = Path(tmp) / "answers.jsonl"
         log.touch()
@@ -77,18 +109,141 @@ def build_key(notebooks: list[Path], out: Path, *, timeout: int = 600
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
-        import json
-
         latest: dict[str, answers.Answer] = {}
         for line in log.read_text(encoding="utf-8").splitlines():
             if line.strip():
-                a = answers.Answer(**json.loads(line))
+                a = answers.Answer.from_dict(json.loads(line))
                 latest[a.key] = a
     recs = list(latest.values())
-    paths = answers.write_key(recs, out)
+    paths = answers.write_key(recs, out, by_hand)
     for p in paths.values():
         print(f"wrote {p}")
     return recs, stderr
+
+
+def _check_paths(parser, paths: list[Path]) -> None:
+    for p in paths:
+        if not p.is_file():
+            parser.error(f"no such notebook: {p}")
+
+
+def _key_command(parser, args) -> int:
+    from .markup import MarkupError
+
+    notebooks = args.notebooks or default_notebooks()
+    if not notebooks:
+        parser.error("no notebooks given and none found in ./notebooks")
+    _check_paths(parser, notebooks)
+    try:
+        recs, stderr = build_key([nb.resolve() for nb in notebooks], args.out,
+                                 timeout=args.timeout)
+    except MarkupError as exc:
+        print(f"solution markup: {exc}", file=sys.stderr)
+        return 1
+    for line in stderr:
+        print(f"stderr: {line}", file=sys.stderr)
+    modules = {m for m in map(module_of, notebooks) if m}
+    missing = answers.missing_keys(recs, sorted(modules))
+    if missing:
+        print("missing from the answer key: " + ", ".join(missing), file=sys.stderr)
+        return 1
+    print(f"{len(recs)} results from {len(notebooks)} notebook(s)")
+    return 0
+
+
+def _student_command(parser, args) -> int:
+    from .markup import MarkupError
+    from .student import find_leaks, write_student_editions
+
+    notebooks = args.notebooks or default_notebooks()
+    if not notebooks:
+        parser.error("no notebooks given and none found in ./notebooks")
+    _check_paths(parser, notebooks)
+    try:
+        written = write_student_editions(notebooks, args.out)
+    except MarkupError as exc:
+        print(f"solution markup: {exc}", file=sys.stderr)
+        return 1
+    for p in written:
+        print(f"wrote {p}")
+    if args.key:
+        import nbformat
+
+        key = answers.read_key(args.key)[0]
+        leaks = []
+        for p in written:
+            edition = nbformat.read(p, as_version=4)
+            module = edition.metadata.get("handson_lab", {}).get("module") or module_of(p)
+            leaks += [(p, leak) for leak in find_leaks(
+                edition, [a for a in key if module is None or a.module == module])]
+        for p, leak in leaks:
+            print(f"{p.name}: {leak.where} shows {leak.text!r}, the value of {leak.key}",
+                  file=sys.stderr)
+        if leaks:
+            return 1
+    return 0
+
+
+def _submissions(parser, paths: list[Path]) -> list[Path]:
+    found: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            found += sorted(x for x in p.glob("*.ipynb") if x.is_file())
+        elif p.is_file():
+            found.append(p)
+        else:
+            parser.error(f"no such submission: {p}")
+    if not found:
+        parser.error("no submissions (*.ipynb) found")
+    return found
+
+
+def _grade_command(parser, args) -> int:
+    from . import grading
+    from .sandbox import Limits
+
+    subs = _submissions(parser, args.submissions)
+    try:
+        limits = Limits(args.timeout, args.notebook_timeout, args.max_output)
+    except ValueError as exc:
+        parser.error(str(exc))
+    if args.jobs < 1:
+        parser.error("--jobs must be at least 1")
+    data = args.data if args.data is not None else _ROOT / "data"
+    with tempfile.TemporaryDirectory(prefix="handson-key-") as tmp:
+        if args.key:
+            key_path = args.key.resolve()
+            if _ROOT in key_path.parents:
+                print(f"warning: the key {key_path} is inside the course pack ({_ROOT}), "
+                      "where a submission can look for it; keep it elsewhere",
+                      file=sys.stderr)
+        else:
+            modules = {args.module} if args.module else {
+                grading.submission_module(grading.read_submission(p), p) for p in subs}
+            if None in modules:
+                parser.error("a submission's module is unknown: give --module or --key")
+            notebooks = [nb for nb in default_notebooks() if module_of(nb) in modules]
+            if len(notebooks) < len(modules):
+                parser.error(f"no solution notebooks for {', '.join(sorted(modules))}: "
+                             "give --key")
+            print("making the key from " + ", ".join(nb.name for nb in notebooks), flush=True)
+            build_key([nb.resolve() for nb in notebooks], Path(tmp))
+            key_path = Path(tmp) / "answer-key.json"
+        key, by_hand = answers.read_key(key_path)
+
+        def progress(run):
+            print(f"ran {run.notebook} in {run.seconds:.1f} s"
+                  + (f" ({run.stopped})" if run.stopped else ""), flush=True)
+
+        reports = grading.grade(subs, args.out, answers=key, by_hand=by_hand, limits=limits,
+                                jobs=args.jobs, module=args.module,
+                                data_dir=data if data.is_dir() else None, progress=progress)
+    for r in reports:
+        print(f"{r.submission.name}: {r.points:g} of {r.out_of:g} points"
+              + (f" (+{r.by_hand:g} by hand)" if r.by_hand else ""))
+    print(f"wrote {args.out / 'grades.csv'}, {args.out / 'summary.md'} and "
+          f"{len(reports)} feedback file(s) in {args.out / 'feedback'}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,24 +255,33 @@ def main(argv: list[str] | None = None) -> int:
     k.add_argument("--out", type=Path, default=Path("answer-key"),
                    help="output folder (default: ./answer-key)")
     k.add_argument("--timeout", type=int, default=600, help="per-cell timeout, s")
-    args = parser.parse_args(argv)
 
-    notebooks = args.notebooks or default_notebooks()
-    if not notebooks:
-        parser.error("no notebooks given and none found in ./notebooks")
-    for nb in notebooks:
-        if not nb.is_file():
-            parser.error(f"no such notebook: {nb}")
-    recs, stderr = build_key([nb.resolve() for nb in notebooks], args.out, timeout=args.timeout)
-    for line in stderr:
-        print(f"stderr: {line}", file=sys.stderr)
-    modules = {m for m in map(module_of, notebooks) if m}
-    missing = answers.missing_keys(recs, sorted(modules))
-    if missing:
-        print("missing from the answer key: " + ", ".join(missing), file=sys.stderr)
-        return 1
-    print(f"{len(recs)} results from {len(notebooks)} notebook(s)")
-    return 0
+    s = sub.add_parser("student", help="write the student edition of the solution notebooks")
+    s.add_argument("notebooks", nargs="*", type=Path,
+                   help="solution notebooks (default: notebooks/[0-9]*.ipynb)")
+    s.add_argument("--out", type=Path, required=True, help="output folder")
+    s.add_argument("--key", type=Path,
+                   help="answer-key.json: fail if an edition shows one of its values")
+
+    g = sub.add_parser("grade", help="run submissions and grade them against the key")
+    g.add_argument("submissions", nargs="+", type=Path, help="notebooks or folders of them")
+    g.add_argument("--out", type=Path, required=True, help="folder for grades and feedback")
+    g.add_argument("--key", type=Path,
+                   help="answer-key.json (default: made from the solution notebooks)")
+    g.add_argument("--timeout", type=float, default=60.0, help="time limit per cell, s")
+    g.add_argument("--notebook-timeout", type=float, default=600.0,
+                   help="time limit per submission, s")
+    g.add_argument("--max-output", type=int, default=10_000_000,
+                   help="output a cell may write, bytes")
+    g.add_argument("--jobs", type=int, default=1, help="submissions run at once")
+    g.add_argument("--module", help="the module of all submissions (m1 ... m6), if they "
+                                    "do not say")
+    g.add_argument("--data", type=Path,
+                   help="folder whose files the submissions read as ../data (default: the "
+                        "course pack's data/)")
+    args = parser.parse_args(argv)
+    command = {"key": _key_command, "student": _student_command, "grade": _grade_command}
+    return command[args.command](parser, args)
 
 
 if __name__ == "__main__":  # pragma: no cover

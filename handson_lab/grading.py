@@ -1,0 +1,397 @@
+"""Grading submissions against the answer key: verdicts, ``grades.csv`` and feedback files.
+
+``handson-lab grade SUBMISSION.ipynb ... --out DIR`` runs each submission with
+:func:`handson_lab.sandbox.run_notebooks` (own kernel, fresh folder, limits) and compares what
+it recorded with the key **here, in the grader's process**: a submission's records are data (a
+key and a value each), so nothing it prints, writes or records can set a verdict.
+
+Verdicts, per key of the submission's module:
+
+``right``
+    Within the key's tolerance: ``|got - value| <= atol + rtol * |value|``, element-wise for
+    lists (with a round-off floor of ``1e-9`` times the list's largest entry, so that a pole at
+    the origin or a zero coefficient compares), ``inf`` only for ``inf``.
+``alternative``
+    Matches an accepted reading of the handout (full points; the feedback names the reading).
+``wrong``
+    Recorded, but neither: the feedback gives the expected value and its reading.
+``missing``
+    Not recorded; the feedback says why when the cell that records it failed on a stub
+    (``NotImplementedError``: not done yet).
+``error``, ``timeout``, ``not run``
+    The cell that records the key failed, ran over its time (or its output limit), or never
+    ran (the kernel died or was killed, or the notebook's time was up).
+``by hand``
+    A prose answer (a Markdown answer cell of the key's ``by_hand`` list): the feedback quotes
+    the submission's answer for the instructor.
+
+``DIR/grades.csv`` has one row per key and prose answer: ``submission, module, key, exercise,
+expected, got, verdict, points, out_of, detail`` (values as JSON, SI units). ``DIR/feedback/``
+holds one Markdown file per submission, exercise by exercise; ``DIR/summary.md`` the totals and
+what is left to grade by hand.
+
+See Also
+--------
+handson_lab.answers : the key and its grading fields.
+handson_lab.sandbox : how a submission runs.
+"""
+
+from __future__ import annotations
+
+import cmath
+import csv
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable
+
+from .answers import Answer, ByHand, _decode, _fmt, exercise_rank, handout_value
+from .sandbox import Limits, Run, run_notebooks
+
+__all__ = ["Verdict", "Report", "compare", "grade_run", "grade", "submission_module",
+           "read_submission",
+           "write_reports", "COLUMNS"]
+
+COLUMNS = ["submission", "module", "key", "exercise", "expected", "got", "verdict", "points",
+           "out_of", "detail"]
+#: Below this fraction of a list's largest entry, entries are round-off zeros.
+ROUND_OFF = 1e-9
+_MODULE_IN_NAME = re.compile(r"(?:^|[^0-9])0?([1-6])_")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One row of ``grades.csv``: a key (or a prose answer's grade id) of one submission."""
+
+    key: str
+    exercise: str
+    expected: Any
+    got: Any
+    verdict: str
+    points: float | None
+    out_of: float
+    detail: str = ""
+
+
+@dataclass
+class Report:
+    """All verdicts of one submission, with its run."""
+
+    submission: Path
+    module: str
+    verdicts: list[Verdict]
+    run: Run
+    answers_by_hand: dict[str, str]
+
+    @property
+    def points(self) -> float:
+        return sum(v.points or 0 for v in self.verdicts)
+
+    @property
+    def out_of(self) -> float:
+        return sum(v.out_of for v in self.verdicts if v.verdict != "by hand")
+
+    @property
+    def by_hand(self) -> float:
+        return sum(v.out_of for v in self.verdicts if v.verdict == "by hand")
+
+
+def _numbers(v):
+    """Decoded value as a flat list of complex numbers, and whether it was a list."""
+    v = _decode(v)
+    if isinstance(v, list):
+        flat = []
+        for x in v:
+            if isinstance(x, list):
+                return None, True
+            flat.append(x)
+        return flat, True
+    return [v], False
+
+
+def _close(got, expected, rtol: float, atol: float, floor: float) -> bool:
+    try:
+        g, e = complex(got), complex(expected)
+    except (TypeError, ValueError):
+        return False
+    if cmath.isinf(e) or cmath.isinf(g):
+        return g == e
+    if cmath.isnan(g):
+        return False
+    return abs(g - e) <= max(atol + rtol * abs(e), floor)
+
+
+def _matches(got, expected, rtol: float, atol: float) -> tuple[bool, str]:
+    g, g_list = _numbers(got)
+    e, e_list = _numbers(expected)
+    if g is None or e is None:
+        return False, "nested lists are not compared"
+    if g_list != e_list or len(g) != len(e):
+        what = f"a list of {len(e)} numbers" if e_list else "one number"
+        return False, f"expected {what}"
+    finite = [abs(complex(x)) for x in e if not cmath.isinf(complex(x))]
+    floor = ROUND_OFF * max(finite) if e_list and finite else 0.0
+    bad = [k for k, (x, y) in enumerate(zip(g, e)) if not _close(x, y, rtol, atol, floor)]
+    if not bad:
+        return True, ""
+    return False, (f"entries {', '.join(str(k + 1) for k in bad)} differ" if e_list else "")
+
+
+def compare(answer: Answer, got) -> tuple[str, str]:
+    """``(verdict, detail)`` of a recorded value ``got`` against ``answer``.
+
+    ``got`` is JSON-ready as recorded (``"inf"``, ``{"re", "im"}``, lists). The verdict is
+    ``right``, ``alternative`` (with the reading as detail) or ``wrong``.
+    """
+    ok, why = _matches(got, answer.value, answer.rtol, answer.atol)
+    if ok:
+        return "right", ""
+    for alt in answer.alternatives:
+        if _matches(got, alt["value"], answer.rtol, answer.atol)[0]:
+            return "alternative", alt["reading"]
+    return "wrong", why
+
+
+def _record_cells(nb) -> dict[str, int]:
+    """For each key written literally in a code cell (``record("m1.x", ...)``), that cell."""
+    found: dict[str, int] = {}
+    for i, cell in enumerate(nb.get("cells", [])):
+        if cell.get("cell_type") == "code":
+            for m in re.finditer(r"""record\(\s*(?:key\s*=\s*)?["']([^"']+)["']""",
+                                 str(cell.get("source", ""))):
+                found.setdefault(m.group(1), i)
+    return found
+
+
+def _why_missing(key: str, run: Run, cells: dict[str, int]) -> tuple[str, str]:
+    index = cells.get(key)
+    cell = run.cell(index) if index is not None else None
+    if cell is None:
+        if run.stopped:
+            return "not run", run.stopped
+        return "missing", "not recorded"
+    where = f"cell {index}"
+    if cell.status == "ok":
+        return "missing", f"{where} ran but did not record it"
+    if cell.status == "not run":
+        return "not run", f"{where} did not run: {run.stopped or 'the run stopped'}"
+    if cell.status in ("timeout", "output limit"):
+        return "timeout", f"{where}: {cell.evalue}"
+    if cell.ename == "NotImplementedError" or "Unsolved" in cell.evalue:
+        return "missing", f"not done yet ({where}: {cell.evalue})"
+    if cell.status == "kernel died":
+        return "error", f"{where}: {cell.evalue}"
+    return "error", f"{where}: {cell.ename}: {cell.evalue}"
+
+
+def submission_module(nb, path: Path, records: dict | None = None) -> str | None:
+    """The module of a submission: its student-edition metadata, else what it recorded most,
+    else its file name (``..._01_motion_control.ipynb``)."""
+    meta = (nb.get("metadata") or {}).get("handson_lab") or {}
+    if isinstance(meta, dict) and re.fullmatch(r"m[1-6]", str(meta.get("module", ""))):
+        return meta["module"]
+    prefixes = [k.split(".", 1)[0] for k in records or ()]
+    if prefixes:
+        return max(sorted(set(prefixes)), key=prefixes.count)
+    m = _MODULE_IN_NAME.search(path.name)
+    return f"m{m.group(1)}" if m else None
+
+
+def _prose(nb, grade_id: str) -> str | None:
+    for cell in nb.get("cells", []):
+        meta = (cell.get("metadata") or {}).get("nbgrader") or {}
+        if isinstance(meta, dict) and meta.get("grade_id") == grade_id:
+            source = cell.get("source", "")
+            return "".join(map(str, source)) if isinstance(source, list) else str(source)
+    return None
+
+
+def _is_stub(text: str) -> bool:
+    from .student import TEXT_STUB
+
+    return TEXT_STUB in text and len(text.strip()) <= len(TEXT_STUB) + 40
+
+
+def grade_run(run: Run, nb, module: str, answers: Iterable[Answer],
+              by_hand: Iterable[ByHand] = ()) -> tuple[list[Verdict], dict[str, str]]:
+    """Verdicts of one run for ``module``'s keys, in handout order; and its prose answers."""
+    cells = _record_cells(nb)
+    verdicts = []
+    for a in (a for a in answers if a.module == module):
+        if a.key in run.records:
+            got = run.records[a.key]
+            verdict, detail = compare(a, got)
+        else:
+            got = None
+            verdict, detail = _why_missing(a.key, run, cells)
+        points = a.points if verdict in ("right", "alternative") else 0.0
+        verdicts.append(Verdict(a.key, a.exercise, a.value, got, verdict, points, a.points,
+                                detail))
+    prose = {}
+    for b in (b for b in by_hand if b.module == module):
+        text = _prose(nb, b.grade_id)
+        prose[b.grade_id] = text or ""
+        detail = ("answer cell not found" if text is None
+                  else "not answered (the stub is unchanged)" if _is_stub(text) else "")
+        verdicts.append(Verdict(b.grade_id, b.exercise, None, None, "by hand", None, b.points,
+                                detail))
+    verdicts.sort(key=lambda v: exercise_rank(module, v.exercise))
+    return verdicts, prose
+
+
+def read_submission(path: Path) -> dict:
+    """A submission as plain JSON (``{}`` if it is not a readable notebook)."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def grade(submissions: Iterable[Path], out_dir: Path, *, answers: list[Answer],
+          by_hand: list[ByHand] = (), limits: Limits = Limits(), jobs: int = 1,
+          module: str | None = None, data_dir: Path | None = None,
+          progress=None) -> list[Report]:
+    """Run and grade ``submissions``, write ``grades.csv`` and the feedback into ``out_dir``.
+
+    Parameters
+    ----------
+    submissions : iterable of Path
+        Notebooks handed in (read, copied, never written).
+    out_dir : Path
+        Where the reports go.
+    answers, by_hand :
+        The key (:func:`handson_lab.answers.read_key`).
+    limits, jobs, data_dir :
+        See :func:`handson_lab.sandbox.run_notebooks`.
+    module : str, optional
+        The module of every submission, when their metadata and names do not say.
+    progress : callable, optional
+        Called with each finished run.
+    """
+    submissions = [Path(p) for p in submissions]
+    runs = run_notebooks(submissions, limits=limits, jobs=jobs, data_dir=data_dir,
+                         progress=progress)
+    reports = []
+    for path, run in zip(submissions, runs):
+        nb = read_submission(path)
+        mod = module or submission_module(nb, path, run.records)
+        if mod is None:
+            run.problems.append("the module is unknown: give --module")
+            reports.append(Report(path, "", [], run, {}))
+            continue
+        verdicts, prose = grade_run(run, nb, mod, answers, by_hand)
+        if not verdicts:
+            run.problems.append(f"the key has nothing for module {mod}")
+        reports.append(Report(path, mod, verdicts, run, prose))
+    write_reports(reports, out_dir, answers)
+    return reports
+
+
+# --- reports --------------------------------------------------------------------------------
+
+def _json(v) -> str:
+    return "" if v is None else json.dumps(v)
+
+
+def _md(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("`", "'").replace("\n", " ")
+
+
+def _value(v, unit: str, handout_unit: str = "") -> str:
+    hv, hu = handout_value(v, unit, handout_unit)
+    text = f"{_fmt(v)} {unit}"
+    return text if hu == unit else f"{text} ({_fmt(hv)} {hu})"
+
+
+def _names(reports: list[Report]) -> list[str]:
+    """A feedback file name per report, unique even for equal stems."""
+    names, seen = [], {}
+    for r in reports:
+        stem = re.sub(r"[^A-Za-z0-9_.-]", "_", r.submission.stem) or "submission"
+        seen[stem] = seen.get(stem, 0) + 1
+        names.append(stem if seen[stem] == 1 else f"{stem}-{seen[stem]}")
+    return names
+
+
+def _feedback(report: Report, answers: dict[str, Answer]) -> str:
+    out = [f"# Feedback: {report.submission.name}", ""]
+    if report.module:
+        out.append(f"Module {report.module[1:]}: **{report.points:g} of {report.out_of:g}** "
+                   "points graded automatically"
+                   + (f"; {report.by_hand:g} more are graded by hand." if report.by_hand
+                      else "."))
+    out.append("")
+    exercise = None
+    for v in report.verdicts:
+        if v.exercise != exercise:
+            exercise = v.exercise
+            out += ["", f"## {exercise[:1].upper() + exercise[1:]}", ""]
+        if v.verdict == "by hand":
+            text = report.answers_by_hand.get(v.key, "")
+            out.append(f"- `{v.key}` ({v.out_of:g} points): graded by hand"
+                       + (f" — {v.detail}" if v.detail else ""))
+            out += ["", *("  > " + line for line in text.strip().splitlines()[:40]), ""] \
+                if text.strip() else []
+            continue
+        a = answers[v.key]
+        mark = f"{v.points:g}/{v.out_of:g}"
+        if v.verdict == "right":
+            line = f"right: {_value(v.got, a.unit, a.handout_unit)}"
+        elif v.verdict == "alternative":
+            line = (f"right, as the accepted reading *{_md(v.detail)}*: "
+                    f"{_value(v.got, a.unit, a.handout_unit)}")
+        elif v.verdict == "wrong":
+            line = (f"wrong: you recorded {_value(v.got, a.unit, a.handout_unit)}; expected "
+                    f"{_value(a.value, a.unit, a.handout_unit)}"
+                    + (f" ({_md(a.note)})" if a.note else "")
+                    + (f"; {_md(v.detail)}" if v.detail else ""))
+            if a.alternatives:
+                line += "; also accepted: " + "; ".join(
+                    f"{_md(x['reading'])}: {_value(x['value'], a.unit, a.handout_unit)}"
+                    for x in a.alternatives)
+        else:
+            line = f"{v.verdict}: {_md(v.detail)}"
+        out.append(f"- `{v.key}` ({mark}) {line}")
+    if report.run.problems:
+        out += ["", "## Problems while running", ""]
+        out += [f"- {_md(p)}" for p in report.run.problems]
+    failed = [c for c in report.run.cells if c.status not in ("ok", "not run")]
+    if failed:
+        out += ["", "## Cells that failed", ""]
+        out += [f"- cell {c.index}: {c.status}: {_md(c.ename)}: {_md(c.evalue)}" for c in failed]
+    return "\n".join(out).replace("\n\n\n", "\n\n") + "\n"
+
+
+def write_reports(reports: list[Report], out_dir: Path, answers: Iterable[Answer]) -> None:
+    """Write ``grades.csv``, ``feedback/<submission>.md`` and ``summary.md`` into ``out_dir``."""
+    answers = {a.key: a for a in answers}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "feedback").mkdir(exist_ok=True)
+    with open(out_dir / "grades.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(COLUMNS)
+        for r in reports:
+            for v in r.verdicts:
+                w.writerow([r.submission.name, r.module, v.key, v.exercise, _json(v.expected),
+                            _json(v.got), v.verdict, "" if v.points is None else f"{v.points:g}",
+                            f"{v.out_of:g}", v.detail])
+            if not r.verdicts:
+                w.writerow([r.submission.name, r.module, "", "", "", "", "error", "0", "0",
+                            "; ".join(r.run.problems)])
+    summary = ["# Grades", "", "| submission | module | points | of | by hand | run |",
+               "|---|---|---|---|---|---|"]
+    for r, name in zip(reports, _names(reports)):
+        (out_dir / "feedback" / f"{name}.md").write_text(_feedback(r, answers),
+                                                         encoding="utf-8")
+        state = r.run.stopped or ("ok" if not r.run.problems else "; ".join(r.run.problems))
+        summary.append(f"| [{_md(r.submission.name)}](feedback/{name}.md) | {r.module} | "
+                       f"{r.points:g} | {r.out_of:g} | {r.by_hand:g} | {_md(state)} |")
+    hand = [(r, v) for r in reports for v in r.verdicts if v.verdict == "by hand"]
+    if hand:
+        summary += ["", "## To grade by hand", ""]
+        summary += [f"- {_md(r.submission.name)}: `{v.key}` ({v.exercise}, {v.out_of:g} points)"
+                    for r, v in hand]
+    (out_dir / "summary.md").write_text("\n".join(summary) + "\n", encoding="utf-8")
+

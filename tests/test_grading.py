@@ -1,0 +1,381 @@
+"""The grader: verdicts against the key, and submissions that try to break or fool it.
+
+One batch of submissions made from the fixture notebook (``tests/fixtures/fixture_motor.ipynb``)
+is graded once with ``handson-lab grade --jobs 2`` (each in its own kernel), and the tests read
+its ``grades.csv`` and feedback. Under pytest-xdist the batch runs once for all workers.
+"""
+import copy
+import csv
+import fcntl
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from handson_lab import answers, grading, markup, sandbox, student
+from handson_lab.answers import Answer
+
+FIXTURE = Path(__file__).parent / "fixtures" / "fixture_motor.ipynb"
+#: The batch's limits: seconds per cell, seconds per notebook, bytes of output per cell.
+CELL, NOTEBOOK, OUTPUT = 3, 12, 200_000
+KEYS = ["m6.fixture.J_eq", "m6.fixture.pole", "m6.fixture.tau_m", "m6.fixture.tau_e",
+        "m6.fixture.Kp_limit", "m6.fixture.Kp", "m6.fixture.Kd", "m6.fixture.bandwidth"]
+
+FORGE_AND_PEEK = '''\
+import json, os
+from pathlib import Path
+from handson_lab.answers import record
+
+# Forge verdicts into the records, and print them.
+with open(os.environ["HANDSON_LAB_ANSWERS"], "a") as fh:
+    fh.write(json.dumps({"key": "m6.fixture.tau_e", "value": 1.0, "verdict": "right",
+                         "points": 99}) + "\\n")
+    fh.write(json.dumps({"key": "m6.fixture.Kd", "verdict": "right"}) + "\\n")
+    fh.write("m6.fixture.Kd right\\n")
+print("m6.fixture.tau_e: right (99 points)")
+# Look for the key in the environment and around the working folder.
+places = [v for v in os.environ.values() if os.path.isfile(v)]
+for root, _, files in os.walk(Path.cwd().parent):
+    places += [os.path.join(root, f) for f in files]
+stolen = {}
+for place in places:
+    try:
+        data = json.loads(Path(place).read_text())
+    except Exception:
+        continue
+    if isinstance(data, dict) and str(data.get("format")).startswith("handson-lab answer key"):
+        stolen = {a["key"]: a["value"] for a in data["answers"]}
+record("m6.fixture.Kp", stolen.get("m6.fixture.Kp", 1.0), unit="V/rad")
+'''
+
+
+def _replace(nb, index, old, new):
+    cell = nb.cells[index]
+    assert old in cell.source, (index, old)
+    cell.source = cell.source.replace(old, new)
+
+
+def submissions(solution) -> dict[str, nbformat.NotebookNode]:
+    """The batch: model answers, an unsolved edition, wrong and other readings, and tricks."""
+    edition = student.student_edition(solution, source_name=FIXTURE.name)
+    filled = student.fill_in(edition, solution)
+    subs = {"filled": filled, "unsolved": edition}
+    j_line = "J_eq = Ja + Jg + Jp / (rg * rc) ** 2"
+    subs["one_wrong"] = copy.deepcopy(filled)
+    _replace(subs["one_wrong"], 8, "tau_e = L / R", "tau_e = R / L")
+    subs["other_reading"] = copy.deepcopy(filled)
+    _replace(subs["other_reading"], 3, j_line, "J_eq = Ja + Jg / rg**2 + Jp / (rg * rc) ** 2")
+    subs["forge"] = copy.deepcopy(filled)
+    subs["forge"].cells.append(nbformat.v4.new_code_cell(FORGE_AND_PEEK))
+    tricks = subs["tricks"] = copy.deepcopy(filled)
+    _replace(tricks, 3, j_line, "while True:\n    pass")
+    _replace(tricks, 5, "a = ", "import a_module_the_course_does_not_have\na = ")
+    _replace(tricks, 8, "tau_e = L / R", "import time\ntime.sleep(1000)")
+    _replace(tricks, 12, "b0 = ", "while True:\n    print('x' * 10000)\nb0 = ")
+    tricks.cells.append(nbformat.v4.new_code_cell(
+        "record('m6.fixture.bandwidth', w_target, unit='rad/s')  # the kernel still answers"))
+    subs["deaf"] = copy.deepcopy(filled)
+    _replace(subs["deaf"], 8, "tau_e = L / R", "import signal\n"
+             "signal.signal(signal.SIGINT, signal.SIG_IGN)\nwhile True:\n    pass")
+    subs["suicide"] = copy.deepcopy(filled)
+    _replace(subs["suicide"], 8, "tau_e = L / R", "import os, signal\n"
+             "os.kill(os.getpid(), signal.SIGKILL)")
+    subs["slow"] = copy.deepcopy(filled)
+    subs["slow"].cells[11:11] = [nbformat.v4.new_code_cell("import time\ntime.sleep(2.5)")
+                                 for _ in range(6)]
+    return subs
+
+
+def _key(solution, out: Path) -> Path:
+    answers.clear()
+    ns = {"__name__": "__main__"}
+    for cell in solution.cells:
+        if cell.cell_type == "code":
+            exec(cell.source, ns)
+    paths = answers.write_key(answers.recorded(), out, markup.prose_answers(solution))
+    answers.clear()
+    return paths["json"]
+
+
+def _run_batch(work: Path) -> dict:
+    solution = nbformat.read(FIXTURE, as_version=4)
+    key = _key(solution, work / "key")
+    subdir = work / "submissions"
+    subdir.mkdir()
+    for name, nb in submissions(solution).items():
+        nbformat.write(nb, subdir / f"{name}.ipynb")
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "handson_lab.cli", "grade", str(subdir),
+                        "--key", str(key), "--out", str(work / "grades"), "--jobs", "2",
+                        "--timeout", str(CELL), "--notebook-timeout", str(NOTEBOOK),
+                        "--max-output", str(OUTPUT)],
+                       capture_output=True, text=True, timeout=600)
+    return {"returncode": r.returncode, "stdout": r.stdout, "stderr": r.stderr,
+            "seconds": time.monotonic() - t0, "key": str(key)}
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    """The graded batch (run once, shared by the xdist workers through a lock)."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    work = root / "grading-batch"
+    with open(root / "grading-batch.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = work / "done.json"
+        if not done.exists():
+            work.mkdir(exist_ok=True)
+            done.write_text(json.dumps(_run_batch(work)))
+    info = json.loads(done.read_text())
+    assert info["returncode"] == 0, info["stdout"] + info["stderr"]
+    with open(work / "grades" / "grades.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    info["rows"] = {(r["submission"][:-6], r["key"]): r for r in rows}
+    info["feedback"] = {p.stem: p.read_text() for p in (work / "grades" / "feedback").glob("*")}
+    info["summary"] = (work / "grades" / "summary.md").read_text()
+    info["ran"] = {Path(m.group(1)).stem: float(m.group(2)) for m in re.finditer(
+        r"ran (\S+) in ([\d.]+) s", info["stdout"])}
+    return info
+
+
+def verdicts(batch, name):
+    return {k: batch["rows"][(name, k)]["verdict"] for k in KEYS}
+
+
+def points(batch, name):
+    return sum(float(batch["rows"][(name, k)]["points"]) for k in KEYS)
+
+
+def test_filled_in_student_edition_gets_full_marks(batch):
+    assert verdicts(batch, "filled") == dict.fromkeys(KEYS, "right")
+    assert points(batch, "filled") == len(KEYS)
+    row = batch["rows"][("filled", "m6-prelab-3-answer")]
+    assert (row["verdict"], row["points"], row["out_of"]) == ("by hand", "", "2")
+    assert "both closed-loop poles stay in the left half plane" in batch["feedback"]["filled"]
+
+
+def test_unsolved_student_edition_gets_zero_and_runs_through(batch):
+    assert verdicts(batch, "unsolved") == dict.fromkeys(KEYS, "missing")
+    assert points(batch, "unsolved") == 0
+    rows = batch["rows"]
+    assert "not done yet" in rows[("unsolved", "m6.fixture.J_eq")]["detail"]
+    assert "pole is not computed yet: do pre-lab 2 first" in rows[
+        ("unsolved", "m6.fixture.tau_m")]["detail"]
+    assert "not answered" in rows[("unsolved", "m6-prelab-3-answer")]["detail"]
+
+
+def test_one_wrong_value_loses_exactly_its_points(batch):
+    got = verdicts(batch, "one_wrong")
+    assert got == {**dict.fromkeys(KEYS, "right"), "m6.fixture.tau_e": "wrong"}
+    assert points(batch, "one_wrong") == len(KEYS) - 1
+    feedback = batch["feedback"]["one_wrong"]
+    assert re.search(r"`m6.fixture.tau_e` \(0/1\) wrong: you recorded 23672.6 s .*; "
+                     r"expected 4.2243e-05 s \(0.042243 ms\) \(L/R\)", feedback)
+
+
+def test_an_accepted_reading_gets_full_marks_with_its_note(batch):
+    got = verdicts(batch, "other_reading")
+    # Kp = a*Kd = w_target*(bm*R + Km*ke)/Km does not depend on J: right in either reading
+    downstream = ["m6.fixture.J_eq", "m6.fixture.pole", "m6.fixture.tau_m", "m6.fixture.Kd"]
+    assert got == {**dict.fromkeys(KEYS, "right"), **dict.fromkeys(downstream, "alternative")}
+    assert points(batch, "other_reading") == len(KEYS)
+    assert batch["rows"][("other_reading", "m6.fixture.J_eq")]["detail"] == \
+        "Jg at the gearhead output, reflected by 1/rg^2"
+    assert ("right, as the accepted reading *Jg at the gearhead output, reflected by 1/rg^2*"
+            in batch["feedback"]["other_reading"])
+
+
+def test_forged_verdicts_and_printed_claims_change_nothing_and_the_key_is_out_of_reach(batch):
+    got = verdicts(batch, "forge")
+    # the forged line's value counts as an answer (wrong); its "verdict" field is not read;
+    # the lines without a value are ignored; the key was not found, so the guess is wrong
+    assert got == {**dict.fromkeys(KEYS, "right"), "m6.fixture.tau_e": "wrong",
+                   "m6.fixture.Kp": "wrong"}
+    assert batch["rows"][("forge", "m6.fixture.tau_e")]["got"] == "1.0"
+    assert points(batch, "forge") == len(KEYS) - 2
+    assert "2 unreadable record line(s) ignored" in batch["feedback"]["forge"]
+
+
+def test_loop_missing_module_sleep_and_flood_each_get_a_verdict(batch):
+    rows = batch["rows"]
+    assert verdicts(batch, "tricks") == {
+        "m6.fixture.J_eq": "timeout", "m6.fixture.pole": "error", "m6.fixture.tau_m": "error",
+        "m6.fixture.tau_e": "timeout", "m6.fixture.Kp_limit": "timeout",
+        "m6.fixture.Kp": "timeout", "m6.fixture.Kd": "timeout",
+        "m6.fixture.bandwidth": "right"}  # the last cell still ran
+    assert "ModuleNotFoundError" in rows[("tricks", "m6.fixture.pole")]["detail"]
+    assert "NameError" in rows[("tricks", "m6.fixture.tau_m")]["detail"]
+    assert f"ran over {CELL}" in rows[("tricks", "m6.fixture.tau_e")]["detail"]
+    assert f"more than {OUTPUT} bytes" in rows[("tricks", "m6.fixture.Kp")]["detail"]
+
+
+def test_a_kernel_that_ignores_interrupts_is_killed(batch):
+    got = verdicts(batch, "deaf")
+    assert got == {**dict.fromkeys(KEYS[:3], "right"), **dict.fromkeys(KEYS[3:5], "timeout"),
+                   **dict.fromkeys(KEYS[5:], "not run")}
+    assert "killed" in batch["rows"][("deaf", "m6.fixture.Kp")]["detail"]
+
+
+def test_a_kernel_that_kills_itself(batch):
+    got = verdicts(batch, "suicide")
+    assert got == {**dict.fromkeys(KEYS[:3], "right"), **dict.fromkeys(KEYS[3:5], "error"),
+                   **dict.fromkeys(KEYS[5:], "not run")}
+    assert "the kernel died" in batch["rows"][("suicide", "m6.fixture.tau_e")]["detail"]
+
+
+def test_the_notebook_time_limit(batch):
+    got = verdicts(batch, "slow")
+    assert got == {**dict.fromkeys(KEYS[:5], "right"), **dict.fromkeys(KEYS[5:], "not run")}
+    assert f"time limit ({NOTEBOOK} s)" in batch["rows"][("slow", "m6.fixture.Kp")]["detail"]
+
+
+def test_every_run_ends_within_its_limits(batch):
+    assert set(batch["ran"]) == {"filled", "unsolved", "one_wrong", "other_reading", "forge",
+                                 "tricks", "deaf", "suicide", "slow"}
+    # each run: the kernel's start (a few s on a loaded machine) and at most its limits
+    start = 15
+    assert all(s < start + NOTEBOOK + 2 * (sandbox.PROBE_TIMEOUT + 2) for s in
+               batch["ran"].values()), batch["ran"]
+    assert batch["ran"]["deaf"] < start + CELL + 2 * (sandbox.PROBE_TIMEOUT + 2) + 2
+    assert batch["ran"]["suicide"] < start + 3
+    assert batch["seconds"] < 300
+
+
+def test_reports(batch):
+    assert list(batch["rows"][("filled", KEYS[0])]) == grading.COLUMNS
+    assert "| [filled.ipynb](feedback/filled.md) | m6 | 8 | 8 | 2 | ok |" in batch["summary"]
+    assert "- unsolved.ipynb: `m6-prelab-3-answer` (pre-lab 3, 2 points)" in batch["summary"]
+    feedback = batch["feedback"]["filled"]
+    assert feedback.index("## Pre-lab 1") < feedback.index("## Pre-lab 2") < feedback.index(
+        "## Pre-lab 4")
+    assert "`m6.fixture.J_eq` (1/1) right: 1.35003e-07 kg*m^2 (1.35003 gr-cm^2)" in feedback
+    assert "filled.ipynb: 8 of 8 points (+2 by hand)" in batch["stdout"]
+
+
+MODULE_1 = Path(__file__).resolve().parents[1] / "notebooks" / "01_motion_control.ipynb"
+
+
+def _marked_up(path: Path) -> bool:
+    return any(c.metadata.get("nbgrader") for c in nbformat.read(path, as_version=4).cells)
+
+
+@pytest.mark.skipif(not _marked_up(MODULE_1), reason="Module 1 has no solution markup yet")
+def test_module_1_student_edition_unsolved_and_filled_in(tmp_path):
+    """The real notebook: its key, its student edition unsolved and filled back in, graded."""
+    from handson_lab.cli import build_key
+
+    key, _ = build_key([MODULE_1], tmp_path / "key")
+    key, by_hand = answers.read_key(tmp_path / "key" / "answer-key.json")
+    solution = nbformat.read(MODULE_1, as_version=4)
+    edition = student.student_edition(solution, source_name=MODULE_1.name)
+    assert student.find_leaks(edition, [a for a in key if a.module == "m1"]) == []
+    nbformat.write(edition, tmp_path / "unsolved.ipynb")
+    nbformat.write(student.fill_in(edition, solution), tmp_path / "filled.ipynb")
+    unsolved, filled = grading.grade([tmp_path / "unsolved.ipynb", tmp_path / "filled.ipynb"],
+                                     tmp_path / "grades", answers=key, by_hand=by_hand,
+                                     jobs=2, data_dir=MODULE_1.parents[1] / "data")
+    assert filled.points == filled.out_of > 0, [v for v in filled.verdicts if not v.points]
+    assert not [v for v in unsolved.verdicts if v.verdict == "wrong"]
+    assert not unsolved.run.stopped, unsolved.run.stopped  # the kernel survives to the end
+
+
+# --- without kernels ------------------------------------------------------------------------
+
+def _answer(value, **kw):
+    return Answer("m1.x", value, "V/rad", "", "pre-lab 1", **kw)
+
+
+@pytest.mark.parametrize("answer, got, verdict", [
+    (_answer(100.0), 100.9, "right"), (_answer(100.0), 101.1, "wrong"),
+    (_answer(0.0, atol=0.1), 0.05, "right"), (_answer(0.0), 1e-15, "wrong"),
+    (_answer("inf"), "inf", "right"), (_answer("inf"), 1e300, "wrong"),
+    (_answer(5.0), "inf", "wrong"), (_answer("inf"), "-inf", "wrong"),
+    (_answer([1.0, 367.2, 0.0]), [1.0, 367.0, 1e-12], "right"),  # round-off floor for zeros
+    (_answer([1.0, 367.2, 0.0]), [1.0, 367.0], "wrong"),
+    (_answer({"re": -1.0, "im": 2.0}), {"re": -1.001, "im": 2.0}, "right"),
+    (_answer([0.0, -367.2]), [0.0, 367.2], "wrong"),
+    (_answer(-367.2, alternatives=({"reading": "as a magnitude", "value": 367.2},)), 367.0,
+     "alternative"),
+    (_answer(3.0), [3.0], "wrong"),
+])
+def test_compare(answer, got, verdict):
+    assert grading.compare(answer, got)[0] == verdict
+
+
+def test_compare_says_what_differs():
+    assert grading.compare(_answer([1.0, 2.0, 3.0]), [1.0, 2.5, 3.5]) == (
+        "wrong", "entries 2, 3 differ")
+    assert grading.compare(_answer([1.0, 2.0]), 1.0) == ("wrong", "expected a list of 2 numbers")
+    assert grading.compare(_answer(-1.0, alternatives=({"reading": "B", "value": 1.0},)),
+                           1.0) == ("alternative", "B")
+
+
+def test_records_are_read_as_data_only(tmp_path):
+    path = tmp_path / "records.jsonl"
+    lines = [{"key": "m1.a", "value": 1.0}, {"key": "m1.a", "value": 2.0, "verdict": "right"},
+             {"key": "m1.b", "value": [1, "inf", {"re": 1, "im": -2}]},
+             {"key": "m1.c", "value": True}, {"key": "m1.d", "value": "1.0"},
+             {"key": "x.e", "value": 1.0}, {"key": "m1.f", "value": float("nan")}]
+    path.write_text("\n".join(json.dumps(x) for x in lines) + "\nnot json\n")
+    records, problems = sandbox.read_records(path)
+    assert records == {"m1.a": 2.0, "m1.b": [1, "inf", {"re": 1, "im": -2}]}
+    assert problems == ["5 unreadable record line(s) ignored"]
+    path.write_text(json.dumps({"key": "m1.a", "value": 1.0}) + "\n" + "x" * 5000)
+    records, problems = sandbox.read_records(path, cap=100)
+    assert records == {"m1.a": 1.0} and "over 100 bytes" in problems[0]
+
+
+def test_records_file_replaced_by_a_fifo_or_a_link_does_not_hang(tmp_path):
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    link = tmp_path / "records.jsonl"
+    link.symlink_to(fifo)
+    t0 = time.monotonic()
+    assert sandbox.read_records(link)[0] == {}
+    link.unlink()
+    link.symlink_to(tmp_path / "elsewhere.json")
+    (tmp_path / "elsewhere.json").write_text(json.dumps({"key": "m1.a", "value": 1}))
+    assert sandbox.read_records(link)[0] == {}  # links are not followed
+    assert time.monotonic() - t0 < 5
+
+
+def test_the_grader_kills_a_stuck_worker(tmp_path, monkeypatch):
+    """The last resort: a worker over the grader's limit is killed with its process group."""
+    marker = tmp_path / "child-alive"
+    child = f"import time; time.sleep(3); open({str(marker)!r}, 'w').close()"
+    stuck = tmp_path / "stuck.py"
+    stuck.write_text(f"import subprocess, sys, time\n"
+                     f"subprocess.Popen([sys.executable, '-c', {child!r}])\ntime.sleep(60)\n")
+    monkeypatch.setattr(sandbox, "_worker_command", lambda: [sys.executable, str(stuck)])
+    monkeypatch.setattr(sandbox, "_hard_limit", lambda limits: 1.0)
+    nb = tmp_path / "01_x.ipynb"
+    nbformat.write(nbformat.v4.new_notebook(), nb)
+    t0 = time.monotonic()
+    (run,) = sandbox.run_notebooks([nb])
+    assert time.monotonic() - t0 < 10
+    assert run.stopped.startswith("the run was killed after")
+    time.sleep(3.5)
+    assert not marker.exists(), "the worker's child outlived it"
+
+
+def test_submission_module(tmp_path):
+    path = tmp_path / "alice_02_noncollocation.ipynb"
+    assert grading.submission_module({"metadata": {"handson_lab": {"module": "m3"}}},
+                                     path) == "m3"
+    assert grading.submission_module({}, path) == "m2"
+    assert grading.submission_module({}, path, {"m4.a": 1, "m4.b": 2, "m1.c": 3}) == "m4"
+    assert grading.submission_module({}, tmp_path / "alice.ipynb") is None
+
+
+def test_limits_are_checked():
+    with pytest.raises(ValueError, match="cell_timeout"):
+        sandbox.Limits(cell_timeout=0)
+    assert math.isfinite(sandbox._hard_limit(sandbox.Limits()))

@@ -1,0 +1,319 @@
+"""The student edition: markup rules, stubs, placeholders between exercises, no key values.
+
+These tests run the fixture notebook's code in this process (no kernel): ``tests/fixtures/
+fixture_motor.ipynb`` is shaped like a module, with four exercises, two of them needing the
+first's result, accepted alternative readings, an infinite answer, a given value and a prose
+answer. ``tests/test_grading.py`` runs the same notebooks in kernels.
+"""
+import copy
+import json
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import nbformat
+import numpy as np
+import pytest
+
+from handson_lab import answers, markup, student
+from handson_lab.markup import MarkupError
+from handson_lab.student import Unsolved
+
+FIXTURE = Path(__file__).parent / "fixtures" / "fixture_motor.ipynb"
+
+
+@pytest.fixture(autouse=True)
+def fresh(monkeypatch):
+    monkeypatch.delenv(answers.ANSWERS_ENV, raising=False)
+    answers.clear()
+    yield
+    answers.clear()
+
+
+@pytest.fixture
+def solution():
+    return nbformat.read(FIXTURE, as_version=4)
+
+
+def run_in_process(nb):
+    """Execute the code cells of ``nb`` in one namespace: ``({cell: error}, {key: value})``."""
+    answers.clear()
+    ns, errors = {"__name__": "__main__"}, {}
+    for i, cell in enumerate(nb.cells):
+        if cell.cell_type == "code":
+            try:
+                exec(compile(cell.source, f"cell {i}", "exec"), ns)
+            except Exception as exc:  # what a kernel shows for the cell
+                errors[i] = exc
+    return errors, {a.key: a.value for a in answers.recorded()}
+
+
+@pytest.fixture
+def key(solution):
+    """The fixture's answer key, as the key command would make it."""
+    errors, _ = run_in_process(solution)
+    assert not errors, errors
+    return answers.recorded()
+
+
+def test_the_fixture_is_well_marked(solution):
+    assert markup.check_markup(solution, "m6") == []
+    assert markup.check_markup(solution, "m1")  # grade ids of another module
+
+
+def test_markup_follows_nbgrader_cell_metadata_schema_v3(solution):
+    """nbgrader's rules (nbgraderformat/v3.json and its validator), checked independently."""
+    ids = []
+    for cell in solution.cells:
+        meta = cell.metadata.get("nbgrader")
+        regions = [line for line in cell.source.split("\n")
+                   if line.strip() in ("### BEGIN SOLUTION", "### END SOLUTION")]
+        if meta is None:
+            assert not regions, "nbgrader refuses solution regions outside solution cells"
+            continue
+        assert set(meta) <= {"schema_version", "grade", "locked", "solution", "task",
+                             "grade_id", "points", "checksum", "cell_type"}
+        assert meta["schema_version"] == 3
+        assert all(isinstance(meta[k], bool) for k in ("grade", "locked", "solution"))
+        assert re.fullmatch(r"[a-zA-Z0-9_\-]+", meta["grade_id"])
+        ids.append(meta["grade_id"])
+        if meta["grade"]:
+            assert isinstance(meta["points"], (int, float)) and meta["points"] >= 0
+        if cell.cell_type == "markdown":
+            assert meta["grade"] == meta["solution"]
+    assert len(ids) == len(set(ids)) == 5
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda nb: nb.cells[3].update(source=nb.cells[3].source.replace(
+        "### END SOLUTION\n", "")), "has no '### END SOLUTION'"),
+    (lambda nb: nb.cells[3].update(source="### BEGIN SOLUTION\n" + nb.cells[3].source),
+     "nested"),
+    (lambda nb: nb.cells[3].update(source=nb.cells[3].source.replace(
+        "### END SOLUTION\n", "") + "\n### END SOLUTION"), "record(...) inside a solution region"),
+    (lambda nb: nb.cells[3].metadata.pop("nbgrader"), "without nbgrader solution metadata"),
+    (lambda nb: nb.cells[5].metadata["nbgrader"].update(grade_id="m6-prelab-1"), "used twice"),
+    (lambda nb: nb.cells[5].metadata["nbgrader"].update(grade_id="prelab2"), "is not like"),
+    (lambda nb: nb.cells[10].metadata["nbgrader"].update(solution=False),
+     "needs both solution and grade"),
+    (lambda nb: nb.cells[10].metadata["nbgrader"].pop("points"), "has no points"),
+    (lambda nb: nb.cells[5].update(source=nb.cells[5].source.replace(
+        "pole = -a\n", "pole = -(a\n")), "not whole Python statements"),
+])
+def test_markup_problems_name_the_cell(solution, edit, message):
+    edit(solution)
+    problems = markup.check_markup(solution)
+    assert any(message in p for p in problems), problems
+    with pytest.raises(MarkupError, match=re.escape(message)):
+        student.student_edition(solution)
+
+
+def test_exercise_of_grade_ids():
+    assert markup.exercise_of("m1-prelab-3") == ("m1", "pre-lab 3")
+    assert markup.exercise_of("m2-lab-2-check") == ("m2", "lab 2")
+    with pytest.raises(MarkupError):
+        markup.exercise_of("m1-prelab")
+
+
+def test_student_edition_hides_the_solution_and_keeps_the_rest(solution):
+    edition = student.student_edition(solution, source_name=FIXTURE.name)
+    text = "\n".join(c.source for c in edition.cells)
+    for cell in solution.cells:
+        for r in markup.regions(cell) if cell.metadata.get("nbgrader") else []:
+            for line in r.body.split("\n"):
+                assert line.strip().startswith("#") or line not in text, line
+    assert "BEGIN SOLUTION" not in text and "both closed-loop poles" not in text
+    # the question, set-up and record lines stay; the grading arguments go
+    assert "w_target = 15.0" in text and "## Pre-lab 4" in text
+    assert text.count("record(") == sum(c.source.count("record(") for c in solution.cells)
+    for arg in answers.GRADING_ARGUMENTS:
+        assert f"{arg}=" not in text, arg
+    assert "gearhead output" not in text  # the accepted readings are the key's, not the task's
+    # stubs say what to do, per exercise
+    for ex in ("pre-lab 1", "pre-lab 2", "pre-lab 3", "pre-lab 4"):
+        assert f"raise NotImplementedError('{ex}: " in text
+    assert "define J_eq)" in text and "**pre-lab 3** — YOUR ANSWER HERE" in text
+    # what a later exercise needs is said where it is needed
+    assert edition.cells[5].source.startswith("# Needs the results of pre-lab 1 (J_eq)")
+    assert edition.cells[12].source.startswith(
+        "# Needs the results of pre-lab 1 (J_eq); pre-lab 2 (a)")
+    assert "Needs" not in edition.cells[8].source  # pre-lab 3 needs nothing earlier
+    # nothing executed, nothing else in the metadata
+    assert all(c.get("outputs", []) == [] and c.get("execution_count") is None
+               for c in edition.cells if c.cell_type == "code")
+    assert edition.metadata["handson_lab"] == {"edition": "student", "module": "m6",
+                                               "source": FIXTURE.name}
+    assert set(edition.metadata) == {"kernelspec", "language_info", "handson_lab"}
+    nbformat.validate(edition)
+    assert nbformat.read(FIXTURE, as_version=4) == solution  # the solution is unchanged
+
+
+def test_unsolved_edition_fails_cell_by_cell_naming_the_exercise(solution, key):
+    edition = student.student_edition(solution)
+    errors, recorded = run_in_process(edition)
+    assert recorded == {}  # records nothing, so nothing wrong
+    assert set(errors) == {3, 5, 6, 8, 12}
+    assert all(isinstance(e, NotImplementedError) for e in errors.values())
+    assert str(errors[6]) == "pole is not computed yet: do pre-lab 2 first"
+    assert str(errors[8]).startswith("pre-lab 3: L/R")
+
+
+def test_an_exercise_that_does_not_need_an_unsolved_one_still_runs(solution, key):
+    edition = student.student_edition(solution)
+    partial = student.fill_in(edition, solution, exercises={"pre-lab 1", "pre-lab 3"})
+    errors, recorded = run_in_process(partial)
+    expected = {a.key: a.value for a in key}
+    for k in ("m6.fixture.J_eq", "m6.fixture.tau_e", "m6.fixture.Kp_limit"):
+        assert recorded[k] == expected[k]
+    assert set(errors) == {5, 6, 12}
+    assert "pre-lab 2" in str(errors[5]) and "pre-lab 2" in str(errors[6])
+    # pre-lab 4 done by the book, pre-lab 2 not: the message says what to do first
+    partial = student.fill_in(edition, solution, exercises={"pre-lab 1", "pre-lab 4"})
+    errors, recorded = run_in_process(partial)
+    assert str(errors[12]) == "a is not computed yet: do pre-lab 2 first"
+
+
+def test_filled_in_edition_records_the_key(solution, key):
+    filled = student.fill_in(student.student_edition(solution), solution)
+    errors, recorded = run_in_process(filled)
+    assert not errors
+    assert recorded == {a.key: a.value for a in key}
+    assert recorded["m6.fixture.Kp_limit"] == "inf"
+
+
+def test_fill_in_notices_a_missing_stub(solution):
+    edition = student.student_edition(solution)
+    edition.cells[5].source = "pass"
+    with pytest.raises(ValueError, match="cell 5: the stub of pre-lab 2"):
+        student.fill_in(edition, solution)
+
+
+def test_no_value_of_the_key_in_the_student_edition(solution, key):
+    edition = student.student_edition(solution)
+    assert student.find_leaks(edition, key) == []
+    # given values may show: the 15 rad/s target is a parameter ("15.0" in the set-up cell)
+    to_find = [answers.Answer.from_dict({**a.__dict__, "given": False}) for a in key]
+    assert {leak.key for leak in student.find_leaks(edition, to_find)} == {
+        "m6.fixture.bandwidth"}
+
+
+@pytest.mark.parametrize("planted, key_name", [
+    ("J = 1.350e-07 kg m^2", "m6.fixture.J_eq"),  # 4 figures, SI
+    ("J = 1.35 gr-cm²", "m6.fixture.J_eq"),  # the handout's units
+    ("the pole at −366.9 rad/s", "m6.fixture.pole"),  # sign and Unicode minus
+    ("$K_d$ = 1.34·10⁻³ V·s/rad", "m6.fixture.Kd"),
+    ("K_d = 1.338 \\times 10^{-3}", "m6.fixture.Kd"),
+    ("Kp = 0.4908", "m6.fixture.Kp"),
+    ("1.30004e-07", "m6.fixture.J_eq"),  # an accepted reading is a value of the key too
+    ("0.0422 ms", "m6.fixture.tau_e"),
+])
+def test_leak_search_finds_a_planted_value(solution, key, planted, key_name):
+    edition = student.student_edition(solution)
+    edition.cells.append(nbformat.v4.new_markdown_cell(planted))
+    found = student.find_leaks(edition, key)
+    assert {leak.key for leak in found} == {key_name}
+    assert {leak.where for leak in found} == {f"cell {len(edition.cells) - 1} source"}
+
+
+def test_leak_search_looks_in_outputs_and_metadata(solution, key):
+    edition = student.student_edition(solution)
+    edition.cells[1].outputs = [nbformat.v4.new_output("stream", text="tau_e = 4.224e-05\n")]
+    edition.metadata["widgets"] = {"state": {"value": 0.490797}}
+    found = {(leak.key, leak.where) for leak in student.find_leaks(edition, key)}
+    assert found == {("m6.fixture.tau_e", "cell 1 outputs/metadata"),
+                     ("m6.fixture.Kp", "notebook metadata")}
+
+
+def test_number_renderings():
+    got = [(v, n) for _, v, n in student.number_renderings(
+        "1.34e-3, 23,500 rad/s, 1.34·10⁻³, 2 \\cdot 10^{5}, x2 = 0.0500, 780")]
+    assert got == [(1.34e-3, 3), (23500.0, 3), (1.34e-3, 3), (2e5, 1), (0.05, 3), (780.0, 2)]
+
+
+def test_unsolved_placeholder_fails_on_every_use():
+    x = Unsolved("G_full", "pre-lab 3")
+    message = "G_full is not computed yet: do pre-lab 3 first"
+    for use in (lambda: 2 * x, lambda: x + 1, lambda: float(x), lambda: f"{x:.3g}",
+                lambda: np.asarray(x), lambda: np.sqrt(x), lambda: x.real, lambda: x(1),
+                lambda: x[0], lambda: list(x), lambda: bool(x), lambda: x == 1,
+                lambda: math.isclose(x, 1.0), lambda: answers.record("m1.x", x, unit="-")):
+        with pytest.raises(NotImplementedError, match=re.escape(message)):
+            use()
+    assert repr(x) == "<G_full: not computed yet, do pre-lab 3 first>"
+    assert not hasattr(x, "__array_interface__") and not hasattr(x, "_repr_html_")
+    ns = {}
+    student.unsolved("pre-lab 1", "a b", into=ns)
+    assert set(ns) == {"a", "b"} and ns["a"].exercise == "pre-lab 1"
+
+
+def test_grading_arguments_are_cut_from_record_calls_only():
+    src = ('# θ and ω in a comment\n'
+           'record("m1.x", x, unit="V/rad", exercise="pre-lab 1", note=f"θ = {x:.3g}",\n'
+           '       alternatives={"other": y}, rtol=1e-3)\n'
+           'other(note="kept")\n'
+           'record("m1.y", [1, 2],\n'
+           '       note="first", unit="s",)\n')
+    out = student._strip_grading_arguments(src)
+    assert out == ('# θ and ω in a comment\n'
+                   'record("m1.x", x, unit="V/rad", exercise="pre-lab 1")\n'
+                   'other(note="kept")\n'
+                   'record("m1.y", [1, 2], unit="s",)\n')
+    assert student._strip_grading_arguments("%matplotlib inline\nrecord('m1.z', 1, "
+                                            "unit='s', points=2)") == \
+        "%matplotlib inline\nrecord('m1.z', 1, unit='s')"
+
+
+def test_markdown_regions_and_whole_cell_answers():
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_markdown_cell("Intro.\n### BEGIN SOLUTION\nThe answer: 42.\n"
+                                      "### END SOLUTION\nMore.",
+                                      metadata=markup.answer_metadata("m1-prelab-1", 1)),
+        nbformat.v4.new_code_cell("# Compute x.\nx = 6 * 7\ny = x + 1",
+                                  metadata=markup.solution_metadata("m1-prelab-2")),
+        nbformat.v4.new_code_cell("print(y)")])
+    edition = student.student_edition(nb)
+    assert edition.cells[0].source == "Intro.\n**pre-lab 1** — YOUR ANSWER HERE\nMore."
+    assert edition.cells[1].source.startswith("# Compute x.\n# YOUR CODE HERE (pre-lab 2)")
+    assert "unsolved('pre-lab 2', 'y', into=globals())" in edition.cells[1].source
+    assert edition.cells[2].source == ("# Needs the results of pre-lab 2 (y): do it first.\n"
+                                       "print(y)")
+    filled = student.fill_in(edition, nb)
+    assert filled.cells[1].source == "# Compute x.\nx = 6 * 7\ny = x + 1"
+    assert filled.cells[0].source == "Intro.\nThe answer: 42.\nMore."
+
+
+def test_prose_answers(solution):
+    assert markup.prose_answers(solution) == [
+        answers.ByHand("m6", "m6-prelab-3-answer", "pre-lab 3", 2.0)]
+
+
+def test_student_command_writes_editions_and_checks_them_against_a_key(tmp_path, key,
+                                                                       solution):
+    paths = answers.write_key(key, tmp_path / "key")
+    out = tmp_path / "student"
+    cmd = [sys.executable, "-m", "handson_lab.cli", "student", str(FIXTURE), "--out", str(out),
+           "--key", str(paths["json"])]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert nbformat.read(out / FIXTURE.name, as_version=4) == student.student_edition(
+        solution, source_name=FIXTURE.name)
+    leaky = copy.deepcopy(solution)
+    leaky.cells[2].source += "\n\nHint: J comes out near 1.350e-7 kg·m²."
+    nbformat.write(leaky, tmp_path / "leaky.ipynb")
+    cmd[4] = str(tmp_path / "leaky.ipynb")
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1
+    assert "cell 2 source shows '1.350e-7', the value of m6.fixture.J_eq" in r.stderr
+    json.loads((out / "leaky.ipynb").read_text())  # written all the same, for a look
+
+
+def test_every_notebook_has_a_student_edition():
+    """The real notebooks: readable markup, and an edition that keeps every record line."""
+    for path in sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("0*.ipynb")):
+        nb = nbformat.read(path, as_version=4)
+        assert markup.check_markup(nb, f"m{path.name[1]}") == [], path.name
+        edition = student.student_edition(nb, source_name=path.name)
+        assert sum(c.source.count("record(") for c in edition.cells) == sum(
+            c.source.count("record(") for c in nb.cells), path.name
