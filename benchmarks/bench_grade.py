@@ -1,0 +1,74 @@
+"""Grading time: N submissions of a module graded with --jobs J, against N headless runs.
+
+The bar (issue 13): grading 30 submissions of Module 1 with ``--jobs 2`` takes at most
+1.2 × (30 × one headless run of the notebook) / 2. The submissions are copies of the solution
+notebook (each must get full marks), graded by ``handson_lab.grading.grade`` as ``handson-lab
+grade`` does: each in its own kernel and sandbox. One headless run is the key command's run of
+the same notebook (``cli.build_key``: nbclient, kernel start included), as
+``bench_notebooks.py`` measures it.
+
+    python benchmarks/bench_grade.py                      # Module 1, 30 submissions, 2 jobs
+    python benchmarks/bench_grade.py --fixture --n 10     # the tests' small fixture notebook
+"""
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import nbformat
+
+from handson_lab import answers, grading, student
+from handson_lab.cli import build_key
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=30, help="number of submissions")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--notebook", type=Path, default=ROOT / "notebooks" /
+                        "01_motion_control.ipynb")
+    parser.add_argument("--fixture", action="store_true",
+                        help="use tests/fixtures/fixture_motor.ipynb (filled-in student edition)")
+    args = parser.parse_args(argv)
+    os.environ["HANDSON_LAB_HEADLESS"] = "1"
+    solution = ROOT / "tests" / "fixtures" / "fixture_motor.ipynb" if args.fixture \
+        else args.notebook
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        t0 = time.perf_counter()
+        build_key([solution], tmp / "key")
+        one = time.perf_counter() - t0
+        key, by_hand = answers.read_key(tmp / "key" / "answer-key.json")
+        nb = nbformat.read(solution, as_version=4)
+        if args.fixture:
+            nb = student.fill_in(student.student_edition(nb, source_name=solution.name), nb)
+        subs = []
+        for k in range(args.n):
+            subs.append(tmp / f"{solution.stem}-{k:02d}.ipynb")
+            nbformat.write(nb, subs[-1])
+        t0 = time.perf_counter()
+        reports = grading.grade(subs, tmp / "grades", answers=key, by_hand=by_hand,
+                                jobs=args.jobs, data_dir=ROOT / "data")
+        wall = time.perf_counter() - t0
+    full = sum(r.points == r.out_of > 0 for r in reports)
+    for r in reports:
+        for v in r.verdicts:
+            if v.verdict not in ("right", "alternative", "by hand"):
+                print(f"{r.submission.name}: {v.key} {v.verdict} {v.got} (expected "
+                      f"{v.expected}) {v.detail}")
+    bar = 1.2 * args.n * one / args.jobs
+    print(f"one headless run of {solution.name} (kernel start included): {one:.1f} s")
+    print(f"grading {args.n} submissions with --jobs {args.jobs}: {wall:.1f} s "
+          f"({wall / args.n:.2f} s per submission; {full} of {args.n} with full marks)")
+    print(f"bar 1.2 x {args.n} x {one:.1f} s / {args.jobs} = {bar:.1f} s: "
+          f"measured / bar = {wall / bar:.2f}")
+    return 0 if full == args.n else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
