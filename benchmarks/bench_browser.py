@@ -10,6 +10,7 @@ included. The panel settles between presses. Goal: median <= 100 ms, max <= 150 
 Prints the figures; asserts nothing. Without Chromium it says so and stops.
 """
 
+import os
 import statistics
 import sys
 import time
@@ -24,7 +25,7 @@ GOAL_MEDIAN_MS, GOAL_MAX_MS = 100.0, 150.0
 
 
 def slider_latencies(session, cell, k, moves=MOVES, warmup=WARMUP):
-    times, direction = [], "ArrowRight"
+    times, splits, direction = [], [], "ArrowRight"
     while len(times) < moves:
         state = session.slider_state(cell, k)
         if direction == "ArrowRight" and state["now"] >= state["max"] - 1e-12:
@@ -41,7 +42,8 @@ def slider_latencies(session, cell, k, moves=MOVES, warmup=WARMUP):
             warmup -= 1
         else:
             times.append(ms)
-    return times
+            splits.append(session.last_split)
+    return times, splits
 
 
 def main():
@@ -52,27 +54,38 @@ def main():
         print(f"skipped: {exc}")
         return
     rows = []
+    print(f"load average at start: {os.getloadavg()[0]:.2f} (2 cores)", flush=True)
     with harness.LabServer() as lab, harness.Browser() as browser:
         for nb in harness.notebooks_to_test():
             session = harness.NotebookSession(lab, browser, nb)
             try:
                 session.open()
                 session.run_all()
-                for n, cell in enumerate(session.panels(), 1):
+                panels = session.panels()
+                if not panels:
+                    errors = harness.check_outputs(session.cells(), "runs")
+                    print(f"{nb.stem}: no gain panel on the page"
+                          + (f" ({len(errors)} problems, first: {errors[0]})"[:300]
+                             if errors else ""), flush=True)
+                for n, cell in enumerate(panels, 1):
                     session.panel_root(cell).scroll_into_view_if_needed()
                     for k, label in enumerate(session.slider_labels(cell)):
-                        t = slider_latencies(session, cell, k)
+                        t, splits = slider_latencies(session, cell, k)
                         med, mx = statistics.median(t), max(t)
+                        trip = statistics.median(a for a, _ in splits)
+                        paint = statistics.median(b for _, b in splits)
                         ok = med <= GOAL_MEDIAN_MS and mx <= GOAL_MAX_MS
                         rows.append((nb.stem, n, label, med, mx, ok))
                         print(f"{nb.stem} panel {n} (cell {cell}) slider {label}: {len(t)} key "
                               f"presses, key press to new image: median {med:.0f} ms, "
                               f"90th percentile {statistics.quantiles(t, n=10)[-1]:.0f} ms, "
                               f"max {mx:.0f} ms (goal: median <= {GOAL_MEDIAN_MS:.0f} ms, "
-                              f"max <= {GOAL_MAX_MS:.0f} ms: {'met' if ok else 'MISSED'})",
-                              flush=True)
+                              f"max <= {GOAL_MAX_MS:.0f} ms: {'met' if ok else 'MISSED'}); "
+                              f"medians of the parts: {trip:.0f} ms until the new PNG is in the "
+                              f"page, {paint:.0f} ms to decode and paint it", flush=True)
             finally:
                 session.close()
+    print(f"load average at end: {os.getloadavg()[0]:.2f}")
     if rows:
         missed = [r for r in rows if not r[5]]
         print(f"browser latency: {len(rows) - len(missed)} of {len(rows)} sliders meet the goal"

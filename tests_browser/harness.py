@@ -109,7 +109,7 @@ atexit.register(_stop_all_servers)
 
 def _on_sigterm(signum, frame):
     _stop_all_servers()
-    raise SystemExit(128 + signum)
+    raise KeyboardInterrupt(f"signal {signum}")  # pytest stops the session on it
 
 
 class LabServer:
@@ -422,7 +422,7 @@ _ARM_LATENCY_JS = r"""
 (panel) => {
   const imgs = [...panel.querySelectorAll('img')];
   const before = imgs.map(i => i.src);
-  const st = {t0: null, t1: null, done: false};
+  const st = {t0: null, tsrc: null, t1: null, done: false};
   window.__handsonLatency = st;
   document.addEventListener('keydown', () => { if (st.t0 === null) st.t0 = performance.now(); },
                             {capture: true, once: true});
@@ -436,6 +436,7 @@ _ARM_LATENCY_JS = r"""
   };
   const obs = new MutationObserver(muts => {
     for (const m of muts) if (m.target.tagName === 'IMG') {
+      if (st.tsrc === null) st.tsrc = performance.now();  // the new image's bytes are here
       m.target.addEventListener('load', check, {once: true});
     }
     check();
@@ -499,6 +500,7 @@ class NotebookSession:
         self.notebook = Path(notebook)
         self.page = None
         self.console_errors: list[str] = []
+        self.last_split: tuple[float, float] | None = None
 
     # -- opening and running
     def open(self, timeout: float = 90.0) -> None:
@@ -518,10 +520,17 @@ class NotebookSession:
         self.wait_idle(timeout)
 
     def close(self) -> None:
-        if self.page is not None:
-            self.page.close()
-            self.page = None
-        self.lab.shutdown_kernels()
+        """Close the tab and shut its kernel down (quietly: the server may be gone already)."""
+        try:
+            if self.page is not None:
+                self.page.close()
+        except Exception:
+            pass
+        self.page = None
+        try:
+            self.lab.shutdown_kernels()
+        except (OSError, urllib.error.URLError):
+            pass
 
     def wait_idle(self, timeout: float = RUN_TIMEOUT_S) -> None:
         """Wait until the kernel is idle and no cell is queued or running, for half a second."""
@@ -681,7 +690,10 @@ class NotebookSession:
 
     def timed_press(self, cell_index: int, k: int, key: str,
                     timeout: float = MOVE_TIMEOUT_S) -> float | None:
-        """Milliseconds from the key press to the panel's new image in the page; None if none."""
+        """Milliseconds from the key press to the panel's new image in the page; None if none.
+
+        ``self.last_split`` keeps the part until the new image's bytes reached the page (kernel
+        round trip: the message, the redraw, the PNG back) and the rest (decode and paint)."""
         panel = self.panel_root(cell_index).element_handle()
         self._handle(cell_index, k).focus()
         self.page.evaluate(_ARM_LATENCY_JS, panel)
@@ -692,6 +704,7 @@ class NotebookSession:
         except Exception:
             return None
         st = self.page.evaluate("() => window.__handsonLatency")
+        self.last_split = (st["tsrc"] - st["t0"], st["t1"] - st["tsrc"])
         return st["t1"] - st["t0"]
 
     def run_cells(self, first: int, last: int) -> None:
@@ -716,7 +729,7 @@ class NotebookSession:
 
 # ----------------------------------------------------------------------------- the checks
 
-def _check_outputs(cells: list[dict], check: str, indices=None) -> list[Problem]:
+def check_outputs(cells: list[dict], check: str, indices=None) -> list[Problem]:
     """Errors and stderr shown, and code cells that did not run (prompt not '[n]:')."""
     probs, skipped, errored = [], [], False
     for c in cells:
@@ -884,7 +897,7 @@ def check_notebook(lab: LabServer, browser: Browser, notebook: str | os.PathLike
         cells = session.cells()
         session.scroll_top()
         report.screenshots.append(session.screenshot(out / f"{nb.stem}.png"))
-        report.problems += _check_outputs(cells, "runs")
+        report.problems += check_outputs(cells, "runs")
         for c in cells:
             if c["type"] == "code" and any(o["mime"] == "application/vnd.jupyter.stderr"
                                            for o in c["outputs"]):
@@ -907,7 +920,7 @@ def check_notebook(lab: LabServer, browser: Browser, notebook: str | os.PathLike
                 before = session.prompts()
                 session.run_cells(p + 1, nxt - 1)
                 after = session.cells()
-                probs = _check_outputs(after, "after-panels", indices=range(p + 1, nxt))
+                probs = check_outputs(after, "after-panels", indices=range(p + 1, nxt))
                 if not any("error" in q.what for q in probs):
                     probs += [Problem("after-panels", _where(c), "was not run again (its "
                                       f"prompt still says {c['prompt']!r})")
