@@ -15,7 +15,7 @@ import sympy as sp
 __all__ = [
     "substitutions",
     "evaluate",
-    "transfer_function",
+    "solve_transfer_function",
     "num_den",
     "to_tf",
     "coefficients",
@@ -86,11 +86,12 @@ def evaluate(expr: sp.Expr, values) -> float | complex:
     return c.real if c.imag == 0 else c
 
 
-def transfer_function(equations, unknowns, output: sp.Symbol, input: sp.Symbol) -> sp.Expr:
+def solve_transfer_function(equations, unknowns, output: sp.Symbol, input: sp.Symbol
+                            ) -> sp.Expr:
     """Solve linear Laplace-domain equations for ``unknowns`` and return ``output / input``.
 
     >>> s, X, U, a = sp.symbols("s X U a")
-    >>> transfer_function([sp.Eq(s * X + a * X, U)], [X], X, U)
+    >>> solve_transfer_function([sp.Eq(s * X + a * X, U)], [X], X, U)
     1/(a + s)
     """
     solutions = sp.solve(list(equations), list(unknowns), dict=True)
@@ -158,8 +159,9 @@ def to_tf(expr: sp.Expr, s: sp.Symbol, values=None, *, normalize: bool = True,
     --------
     >>> import sympy as sp
     >>> s, a = sp.symbols("s a", positive=True)
-    >>> to_tf(1 / (s + a), s, {a: 2.0})
-    TransferFunction(array([1.]), array([1., 2.]))
+    >>> G = to_tf(1 / (s + a), s, {a: 2.0})
+    >>> G.num_array[0, 0], G.den_array[0, 0]
+    (array([1.]), array([1., 2.]))
     """
     num, den = num_den(expr, s, values)
     n = coefficients(num)
@@ -305,3 +307,7 @@ def show(system, s: sp.Symbol | None = None, *, name: str | None = None, digits:
     from IPython.display import Math
 
     return Math(tf_latex(system, s, name=name, digits=digits))
+
+
+# TEMPORARY(issue 8): the notebooks' old name, until they call solve_transfer_function.
+transfer_function = solve_transfer_function

@@ -1,0 +1,49 @@
+"""Lazy re-exports for the packages' ``__init__`` modules (PEP 562).
+
+A package of this library names its public objects once, in the submodule that defines them,
+and re-exports them from its ``__init__``: ``from handson_lab.robot import Robot`` works, but the
+submodule is imported only when a name of it is first asked for. That keeps ``import
+handson_lab`` (and ``import handson_lab.models``) fast: SymPy, python-control, SciPy and
+matplotlib load only with the first name that needs them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Callable, Mapping
+
+
+def lazy_exports(package: str, table: Mapping[str, tuple[str, ...]]
+                 ) -> tuple[Callable[[str], object], Callable[[], list[str]], list[str]]:
+    """``(__getattr__, __dir__, __all__)`` for the ``__init__`` of ``package``.
+
+    Parameters
+    ----------
+    package : str
+        The package's ``__name__``.
+    table : mapping of str to tuple of str
+        Submodule name -> the public names it defines (its ``__all__``). A submodule is itself
+        an attribute of the package (``handson_lab.robot.engine``).
+    """
+    owner = {}
+    for sub, names in table.items():
+        for name in names:
+            if name in owner:
+                raise ImportError(f"{package}: {name!r} is exported by both {owner[name]!r} "
+                                  f"and {sub!r}")
+            owner[name] = sub
+
+    def __getattr__(name: str):
+        if name in table:
+            return importlib.import_module(f"{package}.{name}")
+        if name not in owner:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(f"{package}.{owner[name]}"), name)
+        setattr(sys.modules[package], name, value)   # the next lookup is a plain attribute
+        return value
+
+    def __dir__() -> list[str]:
+        return sorted({*vars(sys.modules[package]), *table, *owner})
+
+    return __getattr__, __dir__, sorted(owner)

@@ -1,0 +1,33 @@
+"""The physics of HandsOn-SEA as equations and matrices: what the checks and the simulator share.
+
+Each submodule is one physical model, written so that it can check a notebook's SymPy derivation
+independently (state-space matrices against Laplace-domain algebra), and the virtual robot
+(:mod:`handson_lab.robot`) simulates the same matrices:
+
+- ``motor``: the DC motor with a rigid drive train (Module 1), its reflected inertia, back-EMF
+  constant and steady speed;
+- ``drivetrain``: Figure 3, the two-inertia drive train and the flexure (Modules 2-4): the
+  equations of motion in SymPy and the same physics as matrices (:class:`TwoInertiaDrive`);
+- ``environments``: what the handle meets (free, clamped, detached, a hand, a prescribed motion
+  or torque);
+- ``plant``: the virtual robot's full linear plant (Figure 3 with the handle, the motor's
+  inductance and its environment), its exact zero-order-hold discretization, and the same as
+  a python-control system (:func:`sea_plant_ss`);
+- ``pivot``: Module 3's compliant cross-flexure pivot: formula (1), a beam model, as built.
+
+Names are re-exported here (``from handson_lab.models import sea_plant_ss``); each submodule is
+imported on first use, so the simulator never loads SymPy or python-control.
+"""
+
+from .._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "motor": ("total_ratio", "reflected_inertia", "back_emf_constant", "rigid_motor_ss",
+              "no_load_speed"),
+    "drivetrain": ("s", "SYMBOLS", "HANDLES", "equations_of_motion",
+                   "symbolic_transfer_function", "TwoInertiaDrive", "K2_READINGS"),
+    "environments": ("Environment", "Free", "Clamped", "Detached", "Hand", "PositionProfile",
+                     "TorqueProfile", "hand_parameters"),
+    "plant": ("PlantModel", "plant_model", "discretize_zoh", "sea_plant_ss"),
+    "pivot": ("pivot_stiffness", "pivot_beam_stiffness", "AsBuiltPivot", "as_built_pivot"),
+})
