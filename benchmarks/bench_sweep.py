@@ -137,7 +137,7 @@ def main(argv=None):
     print(f"  small-force bandwidth {full.bandwidth()}")
 
     # the comparison: the same continuous physics on both sides
-    comparable = robot.replace(nonideal=Nonidealities().but(
+    comparable = robot.replace(nonideal=Nonidealities().replace(
         encoder_quantization=False, force_quantization=False, sensor_noise=False))
     fast = sine_sweep(comparable, ctrl, AMPLITUDE, BIAS, frequencies=freqs)
     k = max(1, min(args.control_trials, len(freqs)))

@@ -24,7 +24,9 @@ def lazy_exports(package: str, table: Mapping[str, tuple[str, ...]]
         The package's ``__name__``.
     table : mapping of str to tuple of str
         Submodule name -> the public names it defines (its ``__all__``). A submodule is itself
-        an attribute of the package (``handson_lab.robot.engine``).
+        an attribute of the package (``handson_lab.robot.engine``). A name that starts with a
+        dot is a module elsewhere in the library, relative to ``package``
+        (``"..models.environments"``), whose names this package re-exports.
     """
     owner = {}
     for sub, names in table.items():
@@ -34,16 +36,20 @@ def lazy_exports(package: str, table: Mapping[str, tuple[str, ...]]
                                   f"and {sub!r}")
             owner[name] = sub
 
+    def load(sub: str):
+        return importlib.import_module(sub if sub.startswith(".") else f".{sub}", package)
+
     def __getattr__(name: str):
-        if name in table:
-            return importlib.import_module(f"{package}.{name}")
+        if name in table and not name.startswith("."):
+            return load(name)
         if name not in owner:
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        value = getattr(importlib.import_module(f"{package}.{owner[name]}"), name)
+        value = getattr(load(owner[name]), name)
         setattr(sys.modules[package], name, value)   # the next lookup is a plain attribute
         return value
 
     def __dir__() -> list[str]:
-        return sorted({*vars(sys.modules[package]), *table, *owner})
+        subs = (sub for sub in table if not sub.startswith("."))
+        return sorted({*vars(sys.modules[package]), *subs, *owner})
 
     return __getattr__, __dir__, sorted(owner)

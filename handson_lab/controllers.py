@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .device import DEVICE
-from .robot import MEASUREMENTS
+from .robot.signals import MEASUREMENTS
 
 __all__ = ["LTI", "PD", "PI", "Impedance", "Cascade", "Stage", "lab_velocity_pi",
            "lab_force_cascade", "LAB_VELOCITY_GAINS", "LAB_FORCE_GAINS"]

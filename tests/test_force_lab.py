@@ -15,8 +15,7 @@ from handson_lab.robot import Clamped, Free, Nonidealities, Robot, simulate
 
 # The loop's linear physics (drive-train mode, inductance, computation delay) with the nonlinear
 # non-idealities (saturation, quantization, noise, friction) switched off.
-LINEAR = Nonidealities.ideal().but(drive_compliance=True, inductance=True,
-                                   computation_delay=True)
+LINEAR = Nonidealities.linear()
 GRID = np.geomspace(2.0, 5000.0, 25)
 
 
@@ -53,7 +52,7 @@ def test_sampled_data_limit_is_where_the_linear_robot_turns_unstable():
 
 
 def test_sampled_data_limit_tends_to_the_continuous_limit_as_sampling_gets_fast():
-    r = Robot(nonideal=LINEAR.but(computation_delay=False), ts=1e-6)
+    r = Robot(nonideal=LINEAR.replace(computation_delay=False), ts=1e-6)
     pl, p = r.plant, r.params
     G = control.ss(pl.A, pl.B[:, :1], (p.kf / p.Lh) * pl.c_deflection[None, :], 0.0)
     cont = analysis.p_gain_limit(control.tf(G))

@@ -11,14 +11,15 @@ from scipy.integrate import solve_ivp
 from handson_lab.controllers import PD, PI, lab_force_cascade
 from handson_lab.device import DEVICE
 from handson_lab.models import rigid_motor_ss
+from handson_lab.models.plant import discretize_zoh, plant_model
 from handson_lab.robot import (
     Clamped, Detached, Free, Hand, Nonidealities, PositionProfile, Robot, TorqueProfile,
-    discretize_zoh, plant_model, simulate,
+    simulate,
 )
 
 N = DEVICE.rg * DEVICE.rc
-CLEAN = Nonidealities().but(encoder_quantization=False, force_quantization=False,
-                            sensor_noise=False)
+CLEAN = Nonidealities().replace(encoder_quantization=False, force_quantization=False,
+                                sensor_noise=False)
 
 
 # -- physics of the linear plant ---------------------------------------------------------------
@@ -337,7 +338,7 @@ def test_workspace_limit_counts_as_diverged():
     (lambda: Robot(environment="wall"), "environment"),
     (lambda: Robot().replace(bogus=1.0), "bogus"),
     (lambda: Nonidealities(friction="yes"), "friction"),
-    (lambda: Nonidealities().but(gravity=False), "gravity"),
+    (lambda: Nonidealities().replace(gravity=False), "gravity"),
     (lambda: Hand(mass=-1.0), "mass"),
     (lambda: simulate(Robot(environment=TorqueProfile(lambda t: t[:3])), PD(1.0), 0.0, 0.1),
      "TorqueProfile.torque"),

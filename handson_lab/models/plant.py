@@ -1,7 +1,8 @@
 """The virtual robot's linear plant: Figure 3 with the handle and what it meets, as matrices.
 
 This is the one linear model the simulation (:mod:`handson_lab.robot`) discretizes and the
-notebooks' checks build on (:func:`sea_plant_ss` gives it as a python-control system). The plant is the linear analog of the handout's Figure 3 with the handle attached:
+notebooks' checks build on (:func:`sea_plant_ss` gives it as a python-control system). The plant
+is the linear analog of the handout's Figure 3 with the handle attached:
 
 - the motor's electrical circuit ``L di/dt = V - R i - ke*omega_a`` (``ke = 1/Kb``);
 - the rotor ``Ja`` with viscous damping ``bm`` and the drive's Coulomb friction ``tau_c``;
