@@ -4,7 +4,7 @@ The panel of ``notebooks/02_noncollocation.ipynb`` (lab 2): a Kp slider with ten
 decade from 1 to 3162 V/N. Each notch is a 0.2 s step test of the clamped virtual robot (PI force
 loop, 1 N step, 2000 samples at 10 kHz); all 36 ran once, as one batch, when the cell ran, so a
 move looks its run up and redraws the force reading and the voltage through
-:class:`handson_lab.plots.TraceView`, rendered to PNG. 25 moves across the slider, past the
+:class:`handson_lab.views.TraceView`, rendered to PNG. 25 moves across the slider, past the
 chatter gain and the stability limit. Also printed: the one-off cost of the batch.
 """
 
@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from handson_lab import experiments, plots
+from handson_lab import experiments, views
 from handson_lab.controllers import LAB_FORCE_GAINS, PI
 from handson_lab.robot import Clamped, Robot
 from handson_lab.widgets import grid_panel
@@ -28,7 +28,7 @@ def main(moves: int = 25) -> float:
     runs = experiments.step_test(robot, PI(gains, KI_RATIO * gains, "force"), 1.0,
                                  duration=0.2, signal="force_meas")
     panel = grid_panel({"Kp": gains}, runs.trial, values={"Kp": 10.0}, units={"Kp": "V/N"},
-                       view=plots.TraceView(ylabel="force reading (N)",
+                       view=views.TraceView(ylabel="force reading (N)",
                                             v_max=robot.params.v_max))
     setup = time.perf_counter() - t0
     rng = np.random.default_rng(0)

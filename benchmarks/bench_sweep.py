@@ -33,7 +33,8 @@ from handson_lab.controllers import (  # noqa: E402
     LAB_FORCE_GAINS, LAB_VELOCITY_GAINS, lab_force_cascade,
 )
 from handson_lab.device import PAPER_DEVICE  # noqa: E402
-from handson_lab.experiments import LAB_FREQUENCIES, bode_gains, sine_sweep  # noqa: E402
+from handson_lab.experiments import sine_sweep  # noqa: E402
+from handson_lab.measure import LAB_FREQUENCIES, bode_gains  # noqa: E402
 from handson_lab.robot import Clamped, Nonidealities, Robot  # noqa: E402
 
 AMPLITUDE, BIAS = 1.0, -1.5

@@ -15,7 +15,7 @@ import time
 import control
 import numpy as np
 
-from handson_lab import experiments, models, plots
+from handson_lab import experiments, models, views
 from handson_lab.controllers import PD
 from handson_lab.params import TABLE1
 from handson_lab.robot import Free, Robot
@@ -52,7 +52,7 @@ def lab_panel():
                                  2 * math.pi, duration=0.3)
     panel = grid_panel({"Kp": kp_grid, "Kd": kd_grid},
                        lambda i, j: grid.trial(i * kd_grid.size + j),
-                       values={"Kp": 3.0, "Kd": 4.6e-3}, view=plots.TraceView())
+                       values={"Kp": 3.0, "Kd": 4.6e-3}, view=views.TraceView())
     rng = np.random.default_rng(0)
     moves = [("Kp" if k % 2 else "Kd", (kp_grid if k % 2 else kd_grid)[rng.integers(16)])
              for k in range(25)]

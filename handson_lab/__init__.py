@@ -1,38 +1,36 @@
 """handson_lab: the shared library of the HandsOn-SEA course pack.
 
-Submodules, one concept each (imported on first use, so ``import handson_lab`` stays fast):
+Layers, each using only the ones above it (``ARCHITECTURE.md`` tells the whole story):
 
-- ``params``: the handout's parameter tables, in SI units, with sources.
-- ``models``: linear state-space models built from matrices (the independent checks).
-- ``drivetrain``: Figure 3 (drive-train mode and force sensor): equations of motion and matrices.
-- ``symbolic``: SymPy expression -> python-control transfer function, Routh array, display.
-- ``analysis``: numbers read off linear systems: stability, bandwidth, step metrics, gain limits.
-- ``plots``: Bode, step and root-locus figures with their key numbers marked.
-- ``widgets``: gain-slider panels that redraw figures.
-- ``answers``: ``record()`` a result and build the instructors' answer key.
-- ``device``: the extra parameters of the virtual robot (drive mode, friction, sensors), sourced.
-- ``robot``: the virtual HandsOn-SEA, a sampled-data simulation with switchable non-idealities.
-- ``controllers``: PD, PI, impedance and cascades the robot runs at its sample rate.
-- ``experiments``: step tests, the original lab's sine-sweep Bode protocol, gain-limit search.
-- ``matlog``: the original lab's MATLAB logs (``BW_<A>_<bias>.mat``), read and written.
-- ``calibration``: the virtual robot against the paper's published specifications.
+- ``params``, ``device``: the handout's tables and the virtual robot's sourced values (SI);
+- ``measure``: logged arrays in, results out (sine fits, Bode gains and phases, bandwidth, step
+  figures, run verdicts), the same for a simulated run and a real log; ``matlog`` reads and
+  writes the original lab's ``BW_*.mat`` logs;
+- ``symbolic``, ``analysis``: the SymPy-to-python-control bridge (Routh array, characteristic
+  polynomial) and the numbers read off linear systems (stability, bandwidth, critical gain);
+- ``models``: the physics as equations and matrices (motor, Figure 3's two-inertia drive, the
+  environments, the SEA plant and its discretization, the compliant pivot);
+- ``checks``: the assertions the notebooks run against independent computations;
+- ``robot``: the virtual HandsOn-SEA (signals and traces, non-idealities, the simulation);
+- ``controllers``: PD, PI, impedance and cascades the robot runs at its sample rate;
+- ``experiments``: the protocols that run the robot (step tests and gain searches, the sine
+  sweep, the force-loop chatter, the data sheet's figures); ``calibration``: the virtual robot
+  against the paper's published specifications;
+- ``style``, ``plots``, ``views``, ``widgets``: how numbers read, static figures, what a
+  slider redraws, the gain-slider panels;
+- ``answers``, ``cli``, ``student``, ``markup``, ``grading``, ``sandbox``: the course tooling
+  (the answer key, the student edition, grading).
+
+Every submodule is imported on first use, so ``import handson_lab`` stays fast.
 """
 
-import importlib
+from ._lazy import lazy_exports
 
 __version__ = "0.1.0"
 
-_SUBMODULES = {
-    "params", "models", "symbolic", "analysis", "plots", "widgets", "answers", "checks",
-    "robot", "controllers", "experiments", "matlog", "device", "drivetrain", "calibration",
-}
-
-
-def __getattr__(name):
-    if name in _SUBMODULES:
-        return importlib.import_module(f"{__name__}.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted([*globals(), *_SUBMODULES])
+__getattr__, __dir__, _ = lazy_exports(__name__, {name: () for name in (
+    "params", "device", "measure", "matlog", "symbolic", "analysis", "models", "checks",
+    "robot", "controllers", "experiments", "calibration", "style", "plots", "views", "widgets",
+    "answers", "cli", "student", "markup", "grading", "sandbox",
+    "drivetrain",  # TEMPORARY(issue 8): the notebooks' old module, until they use models
+)})

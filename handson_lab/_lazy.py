@@ -11,11 +11,9 @@ from __future__ import annotations
 
 import importlib
 import sys
-from typing import Callable, Mapping
 
 
-def lazy_exports(package: str, table: Mapping[str, tuple[str, ...]]
-                 ) -> tuple[Callable[[str], object], Callable[[], list[str]], list[str]]:
+def lazy_exports(package: str, table: dict[str, tuple[str, ...]]) -> tuple:
     """``(__getattr__, __dir__, __all__)`` for the ``__init__`` of ``package``.
 
     Parameters

@@ -1,7 +1,17 @@
-"""Numbers read off linear systems: stability, bandwidth, step metrics and gain limits.
+"""Numbers read off linear systems: stability, bandwidth, step metrics and the critical gain.
 
-Every function takes a python-control system (or measured arrays) and returns plain values, so
-plots, widgets, experiments and notebooks all read a system the same way.
+Every function takes a python-control system and returns plain values, so plots, widgets,
+experiments and notebooks all read a system the same way; continuous and sampled systems alike.
+The same numbers read off measured arrays are in :mod:`handson_lab.measure`.
+
+Some of these exist in python-control too; each says why it is here (an exact half-power
+level, a verdict that tells an integrator from an unstable pole, a crossing gain that checks the
+Routh array independently) and names its python-control counterpart under See Also.
+
+>>> import control
+>>> G = control.tf([1.0], [1.0, 3.0, 2.0, 0.0])      # 1 / (s (s + 1) (s + 2))
+>>> stability(G), round(critical_gain(G).gain, 9)
+('integrating', 6.0)
 """
 
 from __future__ import annotations
@@ -15,27 +25,24 @@ import numpy as np
 from scipy.optimize import brentq
 from scipy.signal import BadCoefficients
 
+from .measure.step import StepMetrics, response_metrics
+from .measure.sweep import HALF_POWER_DB
+
 __all__ = [
-    "HALF_POWER_DB",
     "tf_coefficients",
     "poles",
     "is_stable",
-    "classify",
+    "stability",
     "response",
     "dc_gain",
+    "frequency_grid",
     "bandwidth",
-    "bandwidth_from_gains",
-    "StepMetrics",
     "step_metrics",
     "simulate_step",
-    "response_metrics",
     "default_step_time",
-    "RootLocusCrossing",
-    "p_gain_limit",
+    "CriticalGain",
+    "critical_gain",
 ]
-
-#: The "-3 dB" level: exactly half power, |G| = |G(0)|/sqrt(2), which is -3.0103 dB.
-HALF_POWER_DB = -10.0 * math.log10(2.0)
 
 
 def _siso(sys):
@@ -106,9 +113,17 @@ def is_stable(sys, *, margin: float = 0.0) -> bool:
     return bool(np.all(_inside(sys, poles(sys), margin)))
 
 
-def classify(sys) -> str:
+def stability(sys) -> str:
     """``"stable"``, ``"integrating"`` (one integrator, the rest stable: a position driven by a
-    velocity) or ``"unstable"``. Works for continuous and sampled systems."""
+    velocity) or ``"unstable"``. Works for continuous and sampled systems.
+
+    :func:`is_stable` says only yes or no; an integrating system is "not stable" there, but its
+    step response is a ramp one can still draw and its closed loop can be stable.
+
+    See Also
+    --------
+    handson_lab.measure.classify_run : a verdict on a run of the robot, from its voltage.
+    """
     p = poles(sys)
     integrators = _at_integrator(sys, p)
     if not np.all(_inside(sys, p[~integrators])):
@@ -133,6 +148,20 @@ def dc_gain(sys) -> float:
     return float(np.real(response(sys, [0.0])[0]))
 
 
+def frequency_grid(*systems, n: int = 400) -> np.ndarray:
+    """A log-spaced grid (rad/s) two decades either side of every pole and zero of ``systems``."""
+    corners = []
+    for sys in systems:
+        num, _ = tf_coefficients(sys)
+        zeros = np.roots(num) if len(num) > 1 else np.array([])
+        for r in np.concatenate([zeros, poles(sys)]):
+            if abs(r) > 1e-9:
+                corners.append(abs(r))
+    lo = min(corners) / 100 if corners else 1e-2
+    hi = max(corners) * 100 if corners else 1e2
+    return np.logspace(math.log10(lo), math.log10(hi), n)
+
+
 def _magnitude(sys, w):
     return np.abs(response(sys, w))
 
@@ -143,8 +172,19 @@ def bandwidth(sys, *, level_db: float = HALF_POWER_DB, w_max: float = 1e7) -> fl
     The reference is the DC gain, as for a closed loop. Returns ``inf`` if the gain never falls
     that far below ``w_max``. Raises ``ValueError`` for an unstable system (its frequency
     response is not what an experiment would measure) or one with an integrator (no DC gain).
+
+    ``control.bandwidth`` does nearly this; this one exists because its level is exactly half
+    power by default (-3.0103 dB, where ``control.bandwidth`` drops 3 dB, a 0.2 % lower
+    frequency on a first-order corner that the notebooks check against 1/tau to 1e-9), it reads
+    sampled systems up to their Nyquist frequency, and it refuses an unstable or integrating
+    system with a message instead of returning a number.
+
+    See Also
+    --------
+    control.bandwidth : python-control's, at -3 dB.
+    handson_lab.measure.measured_bandwidth : the same level on measured gains (Hz).
     """
-    kind = classify(sys)
+    kind = stability(sys)
     if kind == "integrating":
         raise ValueError("bandwidth needs a finite DC gain; this system has an integrator "
                          "(close the loop first)")
@@ -167,159 +207,20 @@ def bandwidth(sys, *, level_db: float = HALF_POWER_DB, w_max: float = 1e7) -> fl
                         rtol=1e-12))
 
 
-def bandwidth_from_gains(freq, gain, *, level_db: float = HALF_POWER_DB,
-                         reference: float | None = None) -> float:
-    """Bandwidth from measured gains: the interpolated crossing of the ``level_db`` line.
-
-    Parameters
-    ----------
-    freq : array
-        Frequencies in ascending order (any unit; the result is in the same unit).
-    gain : array
-        Measured gain (output amplitude over input amplitude), linear, not dB.
-    reference : float, optional
-        The gain the level is measured from; default: the gain at the lowest frequency.
-
-    Returns
-    -------
-    float
-        The first frequency at which the gain crosses ``reference * 10**(level_db/20)``,
-        interpolated linearly in dB against log frequency; ``inf`` if it does not cross
-        within the data (the bandwidth lies above the highest frequency measured).
-    """
-    f = np.asarray(freq, dtype=float)
-    g = np.asarray(gain, dtype=float)
-    if f.ndim != 1 or f.shape != g.shape or f.size < 2:
-        raise ValueError("freq and gain must be 1-D arrays of the same length (at least 2)")
-    if np.any(np.diff(f) <= 0) or np.any(f <= 0):
-        raise ValueError("freq must be positive and strictly ascending")
-    if np.any(~np.isfinite(g)) or np.any(g <= 0):
-        raise ValueError("gain must be finite and positive")
-    ref = g[0] if reference is None else float(reference)
-    db = 20 * np.log10(g / ref)
-    below = np.nonzero(db < level_db)[0]
-    if below.size == 0:
-        return math.inf
-    i = below[0]
-    if i == 0:
-        return float(f[0])
-    x0, x1 = np.log10(f[i - 1]), np.log10(f[i])
-    y0, y1 = db[i - 1], db[i]
-    return float(10 ** (x0 + (level_db - y0) * (x1 - x0) / (y1 - y0)))
-
-
-@dataclass(frozen=True)
-class StepMetrics:
-    """Numbers read off a step response (the response's own units and seconds).
-
-    Attributes
-    ----------
-    stable : bool
-        False for an unstable system or a record with non-finite samples (all else NaN).
-    final_value : float
-        Mean of the last 10 % of the record.
-    steady_state_error : float
-        ``target - final_value``.
-    overshoot : float
-        Peak beyond the target, in percent of the step (0 if none).
-    undershoot : float
-        Largest excursion the wrong way before the response moves, in percent of the step.
-    rise_time : float
-        10 % to 90 % of the step (s); ``inf`` if never reached.
-    settling_time : float
-        Time after the step from which the response stays within ``band`` of the target (s);
-        ``inf`` if it never settles within the record.
-    peak, peak_time : float
-        The largest value in the step's direction and when it occurs.
-    band : float
-        The settling band used (the response's unit).
-    """
-
-    stable: bool
-    final_value: float = math.nan
-    steady_state_error: float = math.nan
-    overshoot: float = math.nan
-    undershoot: float = math.nan
-    rise_time: float = math.nan
-    settling_time: float = math.nan
-    peak: float = math.nan
-    peak_time: float = math.nan
-    band: float = math.nan
-
-
-def response_metrics(t, y, target: float | None = None, *, initial: float | None = None,
-                     t_step: float = 0.0, band: float = 0.02, resolution: float = 0.0
-                     ) -> StepMetrics:
-    """Step figures of a recorded response ``y(t)``, simulated or logged.
-
-    Parameters
-    ----------
-    t, y : array_like
-        Time (s) and response, 1-D.
-    target : float, optional
-        The commanded final value; default: the record's final value (its last 10 %).
-    initial : float, optional
-        Value before the step; by default ``y`` at ``t_step``.
-    t_step : float
-        When the step was applied (s).
-    band : float
-        Settling band as a fraction of the step size (2 % by default).
-    resolution : float
-        Sensor resolution (e.g. one encoder count); the band is never narrower than 1.5
-        resolutions, because a quantized reading cannot settle closer than that.
-    """
-    t = np.asarray(t, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if t.ndim != 1 or t.shape != y.shape or t.size < 3:
-        raise ValueError(f"t and y must be 1-D of one length >= 3, got {t.shape}, {y.shape}")
-    if not 0 < band < 1:
-        raise ValueError(f"band must be a fraction in (0, 1), got {band!r}")
-    if not (math.isfinite(resolution) and resolution >= 0):
-        raise ValueError(f"resolution must be >= 0, got {resolution!r}")
-    if not np.all(np.isfinite(y)):
-        return StepMetrics(stable=False)
-    after = t >= t_step
-    if after.sum() < 3:
-        raise ValueError("fewer than 3 samples after t_step")
-    ta, ya = t[after], y[after]
-    n_tail = max(1, ya.size // 10)
-    final = float(ya[-n_tail:].mean())
-    target = final if target is None else float(target)
-    if not math.isfinite(target):
-        raise ValueError(f"target must be finite, got {target!r}")
-    y0 = float(ya[0]) if initial is None else float(initial)
-    step = target - y0
-    if step == 0:
-        raise ValueError("target equals the initial value: there is no step")
-    sign = math.copysign(1.0, step)
-    progress = sign * (ya - y0) / abs(step)  # 0 -> 1 along the step
-    k_peak = int(np.argmax(progress))
-    overshoot = max(0.0, 100.0 * (progress[k_peak] - 1.0))
-    undershoot = max(0.0, -100.0 * float(np.min(progress)))
-
-    def first_time(level):
-        k = np.flatnonzero(progress >= level)
-        return float(ta[k[0]]) if k.size else math.inf
-
-    rise = first_time(0.9) - first_time(0.1)
-    width = max(band * abs(step), 1.5 * resolution)
-    outside = np.flatnonzero(np.abs(ya - target) > width)
-    if outside.size == 0:
-        settle = 0.0
-    elif outside[-1] == ya.size - 1:
-        settle = math.inf
-    else:
-        settle = float(ta[outside[-1] + 1] - t_step)
-    return StepMetrics(True, final, target - final, overshoot, undershoot, rise, settle,
-                       float(ya[k_peak]), float(ta[k_peak] - t_step), width)
-
-
 def step_metrics(sys, T: float | None = None, *, band: float = 0.02, n: int = 2000
                  ) -> StepMetrics:
     """Overshoot (%), 10–90 % rise time, 2 % settling time and peak of a unit step response.
 
     An unstable system returns ``StepMetrics(stable=False)`` (all figures NaN) rather than a
-    diverging simulation.
+    diverging simulation. ``control.step_info`` gives these figures too; this one reads them
+    with :func:`handson_lab.measure.response_metrics`, the function that reads a step of the
+    robot, so that a model's step and a measured one are read by one definition (the same
+    band, the same 10-90 % rise).
+
+    See Also
+    --------
+    control.step_info : python-control's step figures.
+    handson_lab.measure.response_metrics : the same figures of a recorded response.
     """
     if not is_stable(sys):
         return StepMetrics(stable=False)
@@ -342,7 +243,7 @@ def simulate_step(sys, T: float | None = None, *, n: int = 2000
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Unit step response ``(t, y)`` over ``T`` seconds (default: long enough for the slowest
     pole to settle) of a stable or integrating system; ``ValueError`` for an unstable one."""
-    if classify(sys) == "unstable":
+    if stability(sys) == "unstable":
         raise ValueError("the system is unstable: its step response diverges")
     T = default_step_time(sys) if T is None else float(T)
     if not (T > 0 and math.isfinite(T)):
@@ -352,11 +253,12 @@ def simulate_step(sys, T: float | None = None, *, n: int = 2000
 
 
 @dataclass(frozen=True)
-class RootLocusCrossing:
-    """Where a P-control root locus meets the imaginary axis.
+class CriticalGain:
+    """The gain at which a loop goes unstable as it rises (the ultimate gain), and how.
 
-    ``gain`` is the loop gain K at which 1 + K G(s) = 0 first gets a pole with zero real part
-    (``inf`` if it never does); ``omega`` the crossing frequency (rad/s).
+    ``gain`` is the loop gain K at which 1 + K G = 0 first gets a pole on the stability
+    boundary (the imaginary axis, or the unit circle for a sampled loop; ``inf`` if it never
+    does); ``omega`` the frequency (rad/s) of the oscillation that then grows.
     """
 
     gain: float
@@ -364,20 +266,31 @@ class RootLocusCrossing:
 
     @property
     def bounded(self) -> bool:
+        """Whether there is a critical gain (False: stable for every gain)."""
         return math.isfinite(self.gain)
 
 
-def p_gain_limit(G) -> RootLocusCrossing:
+def critical_gain(G) -> CriticalGain:
     """The gain at which the loop 1 + K G(s) = 0 goes unstable as K rises from 0.
 
     Computed from the frequency where the locus meets the imaginary axis: at s = jw the
     characteristic polynomial D + K N vanishes only if D(jw) / N(jw) is real and negative, which
     is a polynomial equation in w. This is independent of the Routh array in
-    :func:`handson_lab.symbolic.routh_gain_limit`, so each can check the other.
+    :func:`handson_lab.symbolic.routh_critical_gain`, so each can check the other.
 
     A discrete-time ``G`` (``G.dt > 0``) is handled through the bilinear map: the limit is where
     a closed-loop pole leaves the unit circle, and ``omega`` is the frequency (rad/s) of the
     oscillation that then grows.
+
+    python-control's ``root_locus_map`` draws the locus but does not solve for the crossing;
+    ``control.stability_margins`` gives the gain margin, the same number for a loop whose
+    phase crosses -180 degrees once, but not the first crossing of a locus that leaves and
+    re-enters the stable region.
+
+    See Also
+    --------
+    handson_lab.symbolic.routh_critical_gain : the same from the Routh array.
+    control.stability_margins : the gain margin.
     """
     num, den = tf_coefficients(G)
     if G.isdtime(strict=True):
@@ -387,7 +300,7 @@ def p_gain_limit(G) -> RootLocusCrossing:
         num, den = _bilinear(num, den)
         crossing = _crossing(num, den)
         omega = 2 * math.atan(crossing.omega) / G.dt if crossing.bounded else math.nan
-        return RootLocusCrossing(crossing.gain, omega)
+        return CriticalGain(crossing.gain, omega)
     return _crossing(num, den)
 
 
@@ -406,7 +319,7 @@ def _bilinear(num, den):
     return mapped(np.asarray(num, float)), mapped(np.asarray(den, float))
 
 
-def _crossing(num, den) -> RootLocusCrossing:
+def _crossing(num, den) -> CriticalGain:
     N, D = np.poly1d(num), np.poly1d(den)
     # Im{D(jw) * conj(N(jw))} as a real polynomial in w.
     j = np.poly1d([1j, 0])
@@ -437,5 +350,17 @@ def _crossing(num, den) -> RootLocusCrossing:
     # touches the axis without crossing) is not a limit.
     for k, w in cands:
         if stable_at(k * (1 - 1e-6)) and not stable_at(k * (1 + 1e-6)):
-            return RootLocusCrossing(k, w)
-    return RootLocusCrossing(math.inf, math.nan)
+            return CriticalGain(k, w)
+    return CriticalGain(math.inf, math.nan)
+
+
+# TEMPORARY(issue 8): the notebooks' old names, until they use the new ones.
+classify = stability
+p_gain_limit = critical_gain
+
+
+def bandwidth_from_gains(freq, gain, *, level_db: float = HALF_POWER_DB, reference=None):
+    from .measure.sweep import measured_bandwidth
+
+    return measured_bandwidth(freq, gain, level_db=level_db,
+                              reference="first" if reference is None else reference).hz

@@ -6,27 +6,11 @@ message that says what differs and by how much.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from .analysis import poles, response, tf_coefficients
+from .analysis import frequency_grid, poles, response
 
-__all__ = ["frequency_grid", "assert_same_tf", "assert_close"]
-
-
-def frequency_grid(*systems, n: int = 400) -> np.ndarray:
-    """A log-spaced grid (rad/s) two decades either side of every pole and zero of ``systems``."""
-    corners = []
-    for sys in systems:
-        num, _ = tf_coefficients(sys)
-        zeros = np.roots(num) if len(num) > 1 else np.array([])
-        for r in np.concatenate([zeros, poles(sys)]):
-            if abs(r) > 1e-9:
-                corners.append(abs(r))
-    lo = min(corners) / 100 if corners else 1e-2
-    hi = max(corners) * 100 if corners else 1e2
-    return np.logspace(math.log10(lo), math.log10(hi), n)
+__all__ = ["assert_same_tf", "assert_close"]
 
 
 def assert_same_tf(G1, G2, *, rtol: float = 1e-6, what: str = "transfer functions") -> None:

@@ -11,8 +11,9 @@ holding column vectors:
 - ``vgain``: the fitted gain of each trial.
 
 :func:`read_bode_log` and :func:`write_bode_log` use :mod:`scipy.io` (MATLAB v5/v7 files; a v7.3
-file is HDF5 and is refused with a clear message). A log goes through
-:func:`handson_lab.experiments.bode_gains` exactly as a simulated sweep does.
+file is HDF5 and is refused with a clear message). A log becomes a
+:class:`handson_lab.measure.SweepResult` (``SweepResult.from_log(path)``), the type a simulated
+sweep gives, and a sweep becomes a log (``sweep.to_log()``).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["BodeLog", "read_bode_log", "write_bode_log", "log_filename", "matlab_num2str",
-           "SIGNAL_VARIABLES", "from_sweep", "sample_logs", "SAMPLE_LOGS_ENV"]
+           "SIGNAL_VARIABLES", "sample_logs", "SAMPLE_LOGS_ENV"]
 
 #: Folder of the real robot's sample logs (``BW_*.mat`` from the original lab's
 #: ``MatlabSimulink/module6/sample_data/``, github.com/HMILab/HandsOnSEA, MIT licence). They are
@@ -231,14 +232,3 @@ def write_bode_log(log: BodeLog, directory=".", *, filename: str | None = None) 
     path = directory / filename
     scipy.io.savemat(path, out, do_compression=True, oned_as="column")
     return path
-
-
-def from_sweep(sweep, signal_name: str | None = None) -> BodeLog:
-    """A :class:`BodeLog` from a :class:`handson_lab.experiments.SweepResult`.
-
-    The variable name defaults to ``f_all`` for a force sweep and ``v_all`` otherwise.
-    """
-    if signal_name is None:
-        signal_name = "f_all" if "force" in sweep.signal else "v_all"
-    return BodeLog(np.asarray(sweep.t_all), np.asarray(sweep.y_all), signal_name,
-                   np.asarray(sweep.gains), float(sweep.amplitude), float(sweep.bias))

@@ -20,7 +20,8 @@ __all__ = [
     "to_tf",
     "coefficients",
     "routh_array",
-    "routh_gain_limit",
+    "characteristic_polynomial",
+    "routh_critical_gain",
     "collected",
     "tf_latex",
     "show",
@@ -212,8 +213,25 @@ def routh_array(poly: sp.Expr | sp.Poly, s: sp.Symbol, *, eps: sp.Symbol | None 
     return sp.Matrix(rows)
 
 
-def routh_gain_limit(char_poly: sp.Expr, gain: sp.Symbol, s: sp.Symbol,
-                     values=None) -> float:
+def characteristic_polynomial(open_loop: sp.Expr, gain: sp.Symbol, values=None) -> sp.Expr:
+    """The closed-loop characteristic polynomial ``D + gain*N`` of ``1 + gain*G = 0``.
+
+    ``open_loop`` is ``G = N/D``, a SymPy expression (values substituted first, if given, then
+    brought to one fraction with common factors cancelled); the result is expanded.
+
+    >>> s, K, a = sp.symbols("s K a", positive=True)
+    >>> characteristic_polynomial(1 / (s * (s + a)), K)
+    K + a*s + s**2
+    """
+    expr = sp.sympify(open_loop)
+    if values is not None:
+        expr = expr.subs(substitutions(values, expr))
+    num, den = sp.fraction(sp.cancel(expr))
+    return sp.expand(den + gain * num)
+
+
+def routh_critical_gain(char_poly: sp.Expr, gain: sp.Symbol, s: sp.Symbol,
+                        values=None) -> float:
     """The gain K > 0 at which a closed loop, stable for small K, first loses stability.
 
     ``char_poly`` is the closed-loop characteristic polynomial in ``s``, affine or polynomial in
@@ -221,6 +239,11 @@ def routh_gain_limit(char_poly: sp.Expr, gain: sp.Symbol, s: sp.Symbol,
     candidate limits are the positive roots (in ``gain``) of its entries. Returns ``math.inf``
     when the loop is stable for every K > 0, and raises ``ValueError`` when it is not stable even
     for small K.
+
+    See Also
+    --------
+    characteristic_polynomial : ``char_poly`` from an open loop.
+    handson_lab.analysis.critical_gain : the same gain from the root locus, numerically.
     """
     poly = sp.expand(sp.sympify(char_poly).subs(substitutions(values, sp.sympify(char_poly))))
     leftover = poly.free_symbols - {s, gain}
@@ -309,5 +332,6 @@ def show(system, s: sp.Symbol | None = None, *, name: str | None = None, digits:
     return Math(tf_latex(system, s, name=name, digits=digits))
 
 
-# TEMPORARY(issue 8): the notebooks' old name, until they call solve_transfer_function.
+# TEMPORARY(issue 8): the notebooks' old names, until they use the new ones.
 transfer_function = solve_transfer_function
+routh_gain_limit = routh_critical_gain

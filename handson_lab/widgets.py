@@ -40,7 +40,8 @@ import numpy as np
 import traitlets
 from matplotlib.figure import Figure
 
-from .plots import LoopView, format_quantity
+from .style import format_quantity
+from .views import LoopView
 
 __all__ = ["Gain", "GainSlider", "GainPanel", "gain_panel", "grid_panel", "is_headless",
            "render_png", "MAX_PRESSES"]
@@ -231,8 +232,8 @@ class GainPanel:
         Label of the step response's axis, when ``draw`` returns a system.
     view : object, optional
         Something with ``update(result, label) -> Figure`` that redraws a persistent figure
-        from what ``draw`` returns (e.g. :class:`handson_lab.plots.TraceView` for robot step
-        tests); by default a system goes to a :class:`~handson_lab.plots.LoopView`.
+        from what ``draw`` returns (e.g. :class:`handson_lab.views.TraceView` for robot step
+        tests); by default a system goes to a :class:`~handson_lab.views.LoopView`.
     gain_scale : {"dB", "log"}
         The default view's Bode magnitude: in dB (compared with the −3 dB line) or |T| on a
         log axis.
@@ -382,7 +383,7 @@ def grid_panel(grids: Mapping[str, Sequence[float]], result_at: Callable, *,
     units : mapping, optional
         Units shown beside the values.
     view : object
-        ``update(result, label) -> Figure`` (for example :class:`handson_lab.plots.TraceView`).
+        ``update(result, label) -> Figure`` (for example :class:`handson_lab.views.TraceView`).
     """
     arrays = {}
     for name, g in grids.items():

@@ -1,9 +1,10 @@
-"""The chatter criterion as notebooks quote it (experiments.CHATTER_CRITERION) is the one that runs."""
+"""The chatter criterion as notebooks quote it (measure.CHATTER_CRITERION) is the one that runs."""
 import numpy as np
 import pytest
 
-from handson_lab import experiments
-from handson_lab.experiments import CHATTER_CRITERION, LAB_CHATTER_DURATION, classify
+from handson_lab import experiments, measure
+from handson_lab.experiments import LAB_CHATTER_DURATION
+from handson_lab.measure import CHATTER_CRITERION, classify_run
 
 
 def test_criterion_values_are_the_stated_ones():
@@ -20,7 +21,7 @@ def test_threshold_is_classify_threshold(factor, status):
     t = np.arange(0, 0.3, 1e-4)
     rms = factor * CHATTER_CRITERION["chatter_rms"]
     v = 3.0 + rms * np.sqrt(2) * np.sin(2 * np.pi * 2000 * t)
-    assert classify(t, v).status == status
+    assert classify_run(t, v).status == status
 
 
 def test_block_sets_what_counts_as_fast():
@@ -29,5 +30,5 @@ def test_block_sets_what_counts_as_fast():
     f_block = 1 / CHATTER_CRITERION["block"]
     slow = 2.0 * np.sqrt(2) * np.sin(2 * np.pi * f_block / 10 * t)
     fast = 2.0 * np.sqrt(2) * np.sin(2 * np.pi * f_block * 10 * t)
-    assert experiments.voltage_ripple(t, slow) < 0.5
-    assert experiments.voltage_ripple(t, fast) == pytest.approx(2.0, rel=0.02)
+    assert measure.voltage_ripple(t, slow) < 0.5
+    assert measure.voltage_ripple(t, fast) == pytest.approx(2.0, rel=0.02)

@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from handson_lab.device import (
-    DEVICE, EXTRA_SYMBOLS, LEAF_THICKNESS_TOLERANCE, PAPER_DEVICE, as_built_pivot,
-    hand_parameters, no_load_speed, pivot_beam_stiffness, pivot_stiffness, total_ratio,
+from handson_lab.device import DEVICE, EXTRA_SYMBOLS, LEAF_THICKNESS_TOLERANCE, PAPER_DEVICE
+from handson_lab.models import (
+    as_built_pivot, hand_parameters, no_load_speed, pivot_beam_stiffness, pivot_stiffness,
+    total_ratio,
 )
 from handson_lab.params import TABLE1, TABLE2
 

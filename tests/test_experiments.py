@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from handson_lab.analysis import response_metrics
 from handson_lab.controllers import PD, PI, lab_force_cascade, lab_velocity_pi
-from handson_lab.device import DEVICE, no_load_speed
+from handson_lab.device import DEVICE
 from handson_lab.experiments import (
-    LAB_FREQUENCIES, bandwidth, bode_gains, classify, continuous_force, fit_sine, gain_limit,
-    sine_sweep, speed_test, step_test,
+    continuous_force, gain_search, pd_chatter_gain, sine_sweep, speed_test, step_test,
 )
+from handson_lab.measure import (
+    LAB_FREQUENCIES, bode_gains, classify_run, fit_sine, measured_bandwidth, response_metrics,
+)
+from handson_lab.models import no_load_speed
 from handson_lab.robot import Detached, Free, Robot
 
 
@@ -92,19 +94,19 @@ def test_bode_gains_uses_samples_50_to_199_of_each_trial_and_subtracts_the_bias(
 def test_bandwidth_interpolates_the_minus_3_db_crossing():
     f = np.array([1.0, 2.0, 4.0, 8.0])
     g = 10 ** (np.array([0.0, -1.0, -2.0, -4.0]) / 20)
-    bw = bandwidth(f, g, level_db=-3.0)
+    bw = measured_bandwidth(f, g, level_db=-3.0)
     assert bw.found
     assert bw.hz == pytest.approx(4.0 * 2 ** 0.5, rel=1e-9)   # half-way in log f
-    assert bandwidth(f, g).hz > bw.hz  # the default is half power, -3.01 dB
-    assert not bandwidth(f, np.ones(4)).found
-    assert math.isinf(bandwidth(f, np.ones(4)).hz)
-    assert bandwidth(f, g * 2, reference="first", level_db=-3.0).hz == pytest.approx(bw.hz)
+    assert measured_bandwidth(f, g).hz > bw.hz  # the default is half power, -3.01 dB
+    assert not measured_bandwidth(f, np.ones(4)).found
+    assert math.isinf(measured_bandwidth(f, np.ones(4)).hz)
+    assert measured_bandwidth(f, g * 2, reference="first", level_db=-3.0).hz == pytest.approx(bw.hz)
     # the original plots' 20*ln axis reaches "-3" much earlier (gain 0.861)
-    assert bandwidth(f, g, scale="matlab_ln").hz < bw.hz
+    assert measured_bandwidth(f, g, scale="matlab_ln").hz < bw.hz
     with pytest.raises(ValueError, match="gains"):
-        bandwidth(f, -g)
+        measured_bandwidth(f, -g)
     with pytest.raises(ValueError, match="scale"):
-        bandwidth(f, g, scale="dB")
+        measured_bandwidth(f, g, scale="dB")
 
 
 # -- step metrics -----------------------------------------------------------------------------
@@ -139,24 +141,24 @@ def test_step_test_prelab_pd_is_stable_and_overdamped():
 def test_classify_criterion_on_synthetic_commands():
     t = np.arange(5000) * 1e-4
     calm = 2.0 + 0.01 * np.sin(2 * np.pi * 3 * t)
-    assert classify(t, calm).status == "stable"
+    assert classify_run(t, calm).status == "stable"
     buzz = calm + np.where(t > 0.3, 1.5 * np.sign(np.sin(2 * np.pi * 800 * t)), 0.0)
-    v = classify(t, buzz)
+    v = classify_run(t, buzz)
     assert v.status == "chattering"
     assert v.time == pytest.approx(0.3, abs=0.006)
     rails = 40 * np.sign(np.sin(2 * np.pi * 300 * t))
-    assert classify(t, rails).status == "saturated"
-    assert classify(t, calm, diverged_at=0.12).status == "diverged"
+    assert classify_run(t, rails).status == "saturated"
+    assert classify_run(t, calm, diverged_at=0.12).status == "diverged"
     just_below = calm + 0.9 * np.sign(np.sin(2 * np.pi * 800 * t))
-    assert classify(t, just_below).status == "stable"          # 0.9 V RMS < 1 V
+    assert classify_run(t, just_below).status == "stable"          # 0.9 V RMS < 1 V
     with pytest.raises(ValueError, match="window"):
-        classify(t[:100], calm[:100])
+        classify_run(t[:100], calm[:100])
 
 
 # -- gain search ------------------------------------------------------------------------------
 def test_gain_limit_for_pd_position_brackets_the_instability():
     r = Robot(environment=Free())
-    gl = gain_limit(r, lambda k: PD(k, 2.6e-3 * k), np.geomspace(0.5, 300, 12),
+    gl = gain_search(r, lambda k: PD(k, 2.6e-3 * k), np.geomspace(0.5, 300, 12),
                     reference=2 * math.pi, duration=0.5, refine=4)
     assert 20 < gl.limit < 300
     assert gl.last_stable < gl.limit
@@ -175,7 +177,7 @@ def test_force_chatter_gain_scales_inversely_with_flexure_stiffness():
     gains = np.geomspace(0.5, 5000, 30)
     lim = {}
     for kf in (5.0, 0.5):
-        gl = gain_limit(Robot().replace(kf=kf), lambda k: PI(k, 10 * k, "force"), gains,
+        gl = gain_search(Robot().replace(kf=kf), lambda k: PI(k, 10 * k, "force"), gains,
                         reference=1.0, duration=0.4)
         lim[kf] = gl.limit
     ratio = lim[0.5] / lim[5.0]

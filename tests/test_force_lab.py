@@ -8,8 +8,8 @@ import pytest
 
 from handson_lab import analysis
 from handson_lab.experiments import (
-    classify, force_chatter_gain, noise_limited_gain, ripple_scan, sampled_data_limit,
-    voltage_ripple)
+    force_chatter_gain, force_loop_critical_gain, noise_chatter_gain, ripple_scan)
+from handson_lab.measure import classify_run, voltage_ripple
 from handson_lab.controllers import PI
 from handson_lab.robot import Clamped, Free, Nonidealities, Robot, simulate
 
@@ -31,7 +31,7 @@ def test_voltage_ripple_is_the_number_classify_judges():
     assert levels[1] == pytest.approx(1.5, rel=0.02)
     assert levels[2] == pytest.approx(0.9, rel=0.02)
     for v, level in zip((calm, buzz, just_below), levels):
-        assert (classify(t, v).status == "chattering") == (level > 1.0)
+        assert (classify_run(t, v).status == "chattering") == (level > 1.0)
         assert voltage_ripple(t, v) == pytest.approx(level)
     with pytest.raises(ValueError, match="shaped"):
         voltage_ripple(t, calm[:-1])
@@ -40,7 +40,7 @@ def test_voltage_ripple_is_the_number_classify_judges():
 # -- the linear sampled-data prediction -------------------------------------------------------
 def test_sampled_data_limit_is_where_the_linear_robot_turns_unstable():
     r = Robot(nonideal=LINEAR)
-    lim = sampled_data_limit(r)
+    lim = force_loop_critical_gain(r)
     assert 100 < lim.gain < 5000 and 0 < lim.omega < math.pi / r.sample_time
     # a direct run of the linear robot just below and just above: the ringing decays or grows
     g = lim.gain * np.array([0.97, 1.03])
@@ -55,12 +55,12 @@ def test_sampled_data_limit_tends_to_the_continuous_limit_as_sampling_gets_fast(
     r = Robot(nonideal=LINEAR.replace(computation_delay=False), ts=1e-6)
     pl, p = r.plant, r.params
     G = control.ss(pl.A, pl.B[:, :1], (p.kf / p.Lh) * pl.c_deflection[None, :], 0.0)
-    cont = analysis.p_gain_limit(control.tf(G))
-    lim = sampled_data_limit(r, ki_ratio=0.0)
+    cont = analysis.critical_gain(control.tf(G))
+    lim = force_loop_critical_gain(r, ki_ratio=0.0)
     assert lim.gain == pytest.approx(cont.gain, rel=0.02)
     assert lim.omega == pytest.approx(cont.omega, rel=0.02)
     # the device's own sampling (10 kHz and a one-sample delay) costs gain
-    assert sampled_data_limit(Robot(nonideal=LINEAR), ki_ratio=0.0).gain < 0.8 * cont.gain
+    assert force_loop_critical_gain(Robot(nonideal=LINEAR), ki_ratio=0.0).gain < 0.8 * cont.gain
 
 
 def test_force_limit_times_stiffness_is_a_position_limit():
@@ -68,8 +68,8 @@ def test_force_limit_times_stiffness_is_a_position_limit():
     products = []
     for kf in (5.0, 2.2, 0.5):
         r = base.replace(kf=kf)
-        force = sampled_data_limit(r).gain                      # V/N
-        position = sampled_data_limit(r, measure="deflection").gain   # V/rad of pulley angle
+        force = force_loop_critical_gain(r).gain                      # V/N
+        position = force_loop_critical_gain(r, measure="deflection").gain   # V/rad of pulley angle
         assert position == pytest.approx(force * kf / r.params.Lh, rel=1e-6)
         products.append(force * kf)
     assert max(products) / min(products) < 1.005     # limit ~ 1/kf: the sensor is the spring
@@ -77,17 +77,17 @@ def test_force_limit_times_stiffness_is_a_position_limit():
 
 def test_sampled_data_limit_rejects_what_it_cannot_predict():
     with pytest.raises(ValueError, match="clamped"):
-        sampled_data_limit(Robot(environment=Free()))
+        force_loop_critical_gain(Robot(environment=Free()))
     with pytest.raises(ValueError, match="measure"):
-        sampled_data_limit(Robot(), measure="velocity")
+        force_loop_critical_gain(Robot(), measure="velocity")
     with pytest.raises(ValueError, match="ki_ratio"):
-        sampled_data_limit(Robot(), ki_ratio=-1.0)
+        force_loop_critical_gain(Robot(), ki_ratio=-1.0)
 
 
 # -- the experiment ---------------------------------------------------------------------------
 def test_chatter_search_on_the_linear_robot_approaches_the_prediction():
     r = Robot(nonideal=LINEAR)
-    pred = sampled_data_limit(r).gain
+    pred = force_loop_critical_gain(r).gain
     res = force_chatter_gain(r, GRID, duration=1.0)
     # a loop close to its limit rings for long; the criterion may call that chatter, so the
     # experiment can only come in at or below the prediction (up to the search's resolution)
@@ -106,8 +106,8 @@ def test_chatter_search_structure_and_units():
     assert res.torque_gain() == pytest.approx(res.gain * r.params.Km / (r.params.R *
                                                                         r.params.Lh))
     # far below the dynamic limit: the practical limit is the sensor's noise through kp
-    assert res.gain < 0.2 * sampled_data_limit(r).gain
-    assert res.gain == pytest.approx(noise_limited_gain(r), rel=0.2)
+    assert res.gain < 0.2 * force_loop_critical_gain(r).gain
+    assert res.gain == pytest.approx(noise_chatter_gain(r), rel=0.2)
 
 
 def test_practical_chatter_gain_scales_inversely_with_the_pivot_stiffness():
@@ -142,10 +142,10 @@ def test_noise_limited_gain_follows_the_reading_noise():
     r = Robot()
     p = r.params
     sigma = (p.kf / p.Lh) * math.sqrt(p.sigma_defl**2 + p.q_defl**2 / 12)
-    assert noise_limited_gain(r) == pytest.approx(1.0 / sigma)
-    assert noise_limited_gain(r.replace(kf=0.5)) == pytest.approx(10 * noise_limited_gain(r))
-    assert noise_limited_gain(r, chatter_rms=2.0) == pytest.approx(2 * noise_limited_gain(r))
-    assert noise_limited_gain(r.replace(sensor_noise=False, force_quantization=False)) \
+    assert noise_chatter_gain(r) == pytest.approx(1.0 / sigma)
+    assert noise_chatter_gain(r.replace(kf=0.5)) == pytest.approx(10 * noise_chatter_gain(r))
+    assert noise_chatter_gain(r, chatter_rms=2.0) == pytest.approx(2 * noise_chatter_gain(r))
+    assert noise_chatter_gain(r.replace(sensor_noise=False, force_quantization=False)) \
         == math.inf
     assert isinstance(Robot().environment, Clamped)
 
@@ -163,7 +163,7 @@ def test_ripple_scan_agrees_with_the_chatter_search():
     # far below the dynamic limit the ripple is the reading's noise through kp
     low = scan.gains < 0.5 * res.gain
     assert low.sum() >= 5
-    np.testing.assert_allclose(scan.ripple[low] * noise_limited_gain(r) / scan.gains[low], 1.0,
+    np.testing.assert_allclose(scan.ripple[low] * noise_chatter_gain(r) / scan.gains[low], 1.0,
                                rtol=0.2)
 
 

@@ -8,11 +8,12 @@ import scipy.io
 import scipy.optimize
 
 from handson_lab.controllers import lab_force_cascade
-from handson_lab.experiments import bode_gains, sine_sweep
+from handson_lab.experiments import sine_sweep
 from handson_lab.matlog import (
-    SAMPLE_LOGS_ENV, BodeLog, from_sweep, log_filename, matlab_num2str, read_bode_log,
+    SAMPLE_LOGS_ENV, BodeLog, log_filename, matlab_num2str, read_bode_log,
     sample_logs, write_bode_log,
 )
+from handson_lab.measure import SweepResult, bode_gains
 from handson_lab.robot import Robot
 
 def bode_fit_m(t_all, f_all, ref_amp, bias, trcount):
@@ -87,7 +88,7 @@ def test_gains_from_a_log_in_the_original_format_match_bode_fit_m(tmp_path):
 
 def test_simulated_sweep_round_trip(tmp_path):
     sw = sine_sweep(Robot(), lab_force_cascade(), 2.0, -3.0, frequencies=[1.0, 4.0, 9.0])
-    path = write_bode_log(from_sweep(sw), tmp_path)
+    path = write_bode_log(sw.to_log(), tmp_path)
     assert path.name == "BW_2_-3.mat"
     raw = scipy.io.loadmat(path)
     assert raw["t_all"].shape == (600, 1) and raw["f_all"].shape == (600, 1)

@@ -9,7 +9,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import same_color
 from matplotlib.figure import Figure
 
-from handson_lab import analysis, plots
+from handson_lab import analysis, measure, plots, style, views
+from handson_lab.style import REF_COLOR
 
 
 def _plain(text):
@@ -134,7 +135,7 @@ def test_a_speed_step_settles_where_the_position_integrates():
     K, tau = 30.0, 2e-3
     position = control.tf([K], [tau, 1, 0])
     speed = control.tf([1, 0], [1]) * position
-    assert analysis.classify(speed) == "integrating"  # what the poles alone say
+    assert analysis.stability(speed) == "integrating"  # what the poles alone say
     fig_pos = plots.step_plot(position, "position", T=0.02)
     fig_speed = plots.step_plot(speed, "speed", T=0.02)
     assert any("integrates" in t for t in _texts(fig_pos))
@@ -157,9 +158,9 @@ def test_a_sampled_speed_settles_too():
     z = control.tf([1, 0], [1], ts)
     position = control.tf([ts], [1, -1], ts) * control.tf([0.5], [1, -0.5], ts)
     speed = (z - 1) / (ts * z) * position
-    assert analysis.classify(speed) == "integrating"
+    assert analysis.stability(speed) == "integrating"
     settled = plots._origin_cancelled(speed)
-    assert analysis.classify(settled) == "stable" and settled.dt == ts
+    assert analysis.stability(settled) == "stable" and settled.dt == ts
     checks_w = np.logspace(-1, 3, 50)
     np.testing.assert_allclose(analysis.response(settled, checks_w),
                                analysis.response(speed, checks_w), rtol=1e-9)
@@ -192,7 +193,7 @@ def test_root_locus_stable_for_every_gain():
 
 
 def test_loop_view_updates_in_place_and_says_unstable():
-    view = plots.LoopView()
+    view = views.LoopView()
     fig = view.update(control.tf([15.0], [1, 15]), "fast")
     assert "bandwidth 15 rad/s" in view.bode_title.get_text()
     assert view.bw_line.get_xdata()[0] == pytest.approx(15.0)
@@ -207,13 +208,13 @@ def test_loop_view_updates_in_place_and_says_unstable():
 
 
 def test_loop_view_offers_the_gain_on_a_log_axis():
-    view = plots.LoopView(gain_scale="log")
+    view = views.LoopView(gain_scale="log")
     view.update(control.tf([30.0], [1, 15]), "x")  # DC gain 2
     assert view.ax_bode.get_yscale() == "log"
     assert view.level_line.get_ydata()[0] == pytest.approx(2 / math.sqrt(2))
     assert view.bw_line.get_xdata()[0] == pytest.approx(15.0)
     with pytest.raises(ValueError, match="gain_scale"):
-        plots.LoopView(gain_scale="linear")
+        views.LoopView(gain_scale="linear")
 
 
 def _robot_steps():
@@ -227,7 +228,7 @@ def _robot_steps():
 
 def test_trace_view_shows_a_robot_step_and_says_when_it_chatters():
     r = _robot_steps()
-    view = plots.TraceView()
+    view = views.TraceView()
     view.update(r.trial(0), "good")
     assert "overshoot" in view.title_y.get_text() and view.warn.get_text() == ""
     np.testing.assert_array_equal(view.y_line.get_ydata(), r.y[0])
@@ -243,7 +244,7 @@ def test_trace_view_shows_a_robot_step_and_says_when_it_chatters():
     (2.5e-5, "25.0 µs"), (7e-10, "0.700 ns"), (0.9996, "1.00 s"), (0.0009996, "1.00 ms"),
     (0.0, "0 s"), (math.inf, "beyond the record"), (math.nan, "n/a")])
 def test_format_time_chooses_the_unit(seconds, text):
-    assert plots.format_time(seconds).replace("\N{NO-BREAK SPACE}", " ") == text
+    assert style.format_time(seconds).replace("\N{NO-BREAK SPACE}", " ") == text
 
 
 @pytest.mark.parametrize("value, text", [
@@ -252,12 +253,12 @@ def test_format_time_chooses_the_unit(seconds, text):
     (123456, "1.23×10⁵ V/rad"), (-0.25, "−0.250 V/rad"), (0, "0 V/rad"),
     (math.inf, "∞ V/rad")])
 def test_format_quantity_three_significant_figures(value, text):
-    assert plots.format_quantity(value, "V/rad").replace("\N{NO-BREAK SPACE}", " ") == text
+    assert style.format_quantity(value, "V/rad").replace("\N{NO-BREAK SPACE}", " ") == text
 
 
 def test_format_quantity_rejects_no_figures():
     with pytest.raises(ValueError, match="sig"):
-        plots.format_quantity(1.0, sig=0)
+        style.format_quantity(1.0, sig=0)
 
 
 # --- every figure the library builds -----------------------------------------------------------
@@ -266,7 +267,7 @@ def _fake_step(target, scale=1.0):
     """A StepResult-like record (what TraceView reads) with a response of a given size."""
     t = np.linspace(0, 0.2, 400)
     y = target * (1 - np.exp(-t / 0.02))
-    m = analysis.response_metrics(t, y, target, initial=0.0)
+    m = measure.response_metrics(t, y, target, initial=0.0)
     verdict = SimpleNamespace(unstable=False, status="stable", time=math.nan)
     return SimpleNamespace(t=t, y=y[None, :], target=target, metrics=[m], verdicts=[verdict],
                            trace=SimpleNamespace(command=(scale * np.exp(-t / 0.01))[None, :]))
@@ -294,17 +295,17 @@ def _all_figures():
     }
     for name, sys in (("loop_view", T), ("loop_view_unstable", control.feedback(2000 * G3, 1)),
                       ("loop_view_large", control.tf([1.5e4], [1, 15]))):
-        view = plots.LoopView(ylabel="θa / θref")
+        view = views.LoopView(ylabel="θa / θref")
         view.update(sys, "Kp = 0.490 V/rad, Kd = 0.00134 V·s/rad")
         figs[name] = view.fig
-    log_view = plots.LoopView(gain_scale="log")
+    log_view = views.LoopView(gain_scale="log")
     log_view.update(T, "log")
     figs["loop_view_log"] = log_view.fig
     robot = _robot_steps()
     for name, result in (("trace_view", robot.trial(0)), ("trace_view_chatter", robot.trial(1)),
                          ("trace_view_tiny", _fake_step(2e-4)),
                          ("trace_view_large", _fake_step(2500.0, scale=20.0))):
-        view = plots.TraceView()
+        view = views.TraceView()
         view.update(result, "Kp = 3.00 V/rad, Kd = 0.00460 V·s/rad")
         figs[name] = view.fig
     return figs
@@ -390,5 +391,5 @@ def test_every_dashed_or_dotted_line_has_a_legend_entry(all_figures):
                 # stands for the line in each curve's colour
                 assert any(getattr(h, "get_linestyle", lambda: None)() == style and (
                     same_color(h.get_color(), line.get_color())
-                    or same_color(h.get_color(), plots._REF_COLOR)) for h in handles), (
+                    or same_color(h.get_color(), REF_COLOR)) for h in handles), (
                     f"{name}: a {style!r} line has no legend entry")

@@ -361,15 +361,15 @@ def test_sea_plant_ss_in_models_shares_the_simulations_physics():
 
 
 def test_plant_matches_drivetrain_figure3_model():
-    # drivetrain.py (the analysis notebooks' Figure 3, written separately) with the same
-    # numbers: the rotor's damping there is b1, the gear node's b2; torque in, not volts
-    from handson_lab.drivetrain import Figure3, state_space
+    # models/drivetrain.py (the analysis notebooks' Figure 3, written separately) with the
+    # same numbers: the rotor's damping there is b1, the gear node's b2; torque in, not volts
+    from handson_lab.models.drivetrain import TwoInertiaDrive
 
     p = DEVICE
     J2 = p.Jg + p.Jp / N ** 2
-    f3 = Figure3(J1=p.Ja, b1=p.Km / (p.Kb * p.R) + p.bm, J2=J2, b2=0.0, k2=p.kg, N=N, kf=p.kf,
-                 bg=p.bg, bf=p.bf)
-    theirs = state_space(f3, handle="clamped", output="T_sens")
+    f3 = TwoInertiaDrive(J1=p.Ja, b1=p.Km / (p.Kb * p.R) + p.bm, J2=J2, b2=0.0, k2=p.kg, N=N,
+                         kf=p.kf, bg=p.bg, bf=p.bf)
+    theirs = f3.state_space(handle="clamped", output="T_sens")
     pm = plant_model(p, Clamped(), inductance=False)
     w = np.array([1.0, 30.0, 1000.0, 3100.0, 2e4])
     mine = np.array([pm.c_torque @ np.linalg.solve(1j * wk * np.eye(pm.A.shape[0]) - pm.A,

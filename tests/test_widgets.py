@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from handson_lab import plots
+from handson_lab import plots, views
 from handson_lab.widgets import (MAX_PRESSES, Gain, GainPanel, GainSlider, gain_panel,
                                  grid_panel, is_headless)
 

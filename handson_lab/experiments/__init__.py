@@ -1,0 +1,45 @@
+"""The protocols that run the virtual robot: one file per family of experiments.
+
+- ``step``: step tests, and the search for the gain where a loop stops being stable (Module 1's
+  PD position loop: :func:`pd_chatter_gain`);
+- ``sweep``: the original lab's sine-sweep Bode protocol (:func:`sine_sweep`), giving the same
+  :class:`~handson_lab.measure.SweepResult` as a real robot's log;
+- ``force``: the force loop on the clamped handle (Modules 2 and 3): the chatter gain by
+  experiment, the linear loop's critical gain, the noise estimate, the ripple along the gains;
+- ``specs``: the data sheet's top speed and continuous force.
+
+Each protocol runs a :class:`~handson_lab.robot.Robot` and reads what it logged with
+:mod:`handson_lab.measure`, the analysis a real robot's log goes through too.
+"""
+
+from .._lazy import lazy_exports
+
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {
+    "step": ("StepResult", "step_test", "GainSearch", "gain_search", "pd_chatter_gain",
+             "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION"),
+    "sweep": ("sine_sweep", "sweep_reference"),
+    "force": ("ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_RATIO",
+              "LAB_CHATTER_GAINS", "LAB_CHATTER_DURATION", "staggered_set_points",
+              "lab_force_chatter_gain", "force_loop_critical_gain", "noise_chatter_gain",
+              "RippleScan", "ripple_scan"),
+    "specs": ("SpeedResult", "speed_test", "ContinuousForce", "continuous_force"),
+})
+
+# TEMPORARY(issue 8): the notebooks' old names, until they use the new ones.
+_current = __getattr__
+_OLD = {"classify": ("..measure.verdict", "classify_run"),
+        "voltage_ripple": ("..measure.verdict", "voltage_ripple"),
+        "CHATTER_CRITERION": ("..measure.verdict", "CHATTER_CRITERION"),
+        "LAB_FREQUENCIES": ("..measure.sweep", "LAB_FREQUENCIES"),
+        "gain_limit": (".step", "gain_search"),
+        "sampled_data_limit": (".force", "force_loop_critical_gain"),
+        "noise_limited_gain": (".force", "noise_chatter_gain")}
+
+
+def __getattr__(name):
+    if name in _OLD:
+        import importlib
+
+        module, new = _OLD[name]
+        return getattr(importlib.import_module(module, __name__), new)
+    return _current(name)

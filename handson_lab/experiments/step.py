@@ -1,0 +1,317 @@
+"""Step tests of the virtual robot, and the searches for the gain where a loop stops being stable.
+
+A step test (:func:`step_test`) runs one trial per gain of a batch and reads each response with
+:func:`handson_lab.measure.response_metrics` and :func:`handson_lab.measure.classify_run`. A
+gain search (:func:`gain_search`) runs a list of gains and reports where the verdict first says
+"not stable"; Module 1's lab 2 uses it on a PD position loop (:func:`pd_chatter_gain`), Modules 2
+and 3 on a force loop (:mod:`handson_lab.experiments.force`).
+
+>>> from handson_lab.controllers import PD
+>>> from handson_lab.robot import Free, Robot
+>>> result = step_test(Robot(environment=Free()), PD(0.5, 0.03), 6.283, duration=0.5)
+>>> result.verdicts[0].status, round(result.metrics[0].overshoot, 1)
+('stable', 0.0)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .._args import finite_array, positive
+from ..measure.step import StepMetrics, response_metrics
+from ..measure.verdict import Verdict, classify_trials
+from ..robot.engine import simulate
+from ..robot.signals import Trace
+from ..robot.virtual import Robot
+
+__all__ = ["StepResult", "step_test", "GainSearch", "gain_search", "pd_chatter_gain",
+           "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION"]
+
+
+@dataclass
+class StepResult:
+    """A step test on the virtual robot: the trace, and per trial the metrics and verdict.
+
+    Attributes
+    ----------
+    trace : Trace
+        What the run logged (one row per trial).
+    signal : str
+        The logged signal read as the response.
+    metrics : list of StepMetrics
+        Per trial (:func:`handson_lab.measure.response_metrics`).
+    verdicts : list of Verdict
+        Per trial (:func:`handson_lab.measure.classify_run`).
+    v_max : float
+        The robot's supply limit (V), for the plot.
+    """
+
+    trace: Trace
+    signal: str
+    metrics: list[StepMetrics]
+    verdicts: list[Verdict]
+    v_max: float = 24.0
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time (s)."""
+        return self.trace.t
+
+    @property
+    def y(self) -> np.ndarray:
+        """The response, shape (trials, samples)."""
+        return self.trace.signal(self.signal)
+
+    @property
+    def target(self) -> float:
+        """The step's size (the reference after the step)."""
+        return float(self.trace.reference[0, -1])
+
+    def trial(self, k: int) -> "StepResult":
+        """Trial ``k`` alone (for plotting one response of a batch)."""
+        return StepResult(self.trace.trial(k), self.signal, [self.metrics[k]], [self.verdicts[k]],
+                          self.v_max)
+
+    def plot(self, label: str = "", *, trial: int = 0, ylabel: str | None = None):
+        """One trial's response over its target and settling band, beside the voltage against
+        the supply limit: a :class:`handson_lab.views.TraceView`, drawn once. Returns the
+        figure."""
+        from ..views import TraceView
+
+        ylabel = ylabel or _YLABELS.get(self.signal, self.signal)
+        return TraceView(ylabel=ylabel, v_max=self.v_max).update(self.trial(trial), label)
+
+
+_SIGNAL_RESOLUTION = {"theta_a_meas": "encoder", "force_meas": "force"}
+_YLABELS = {"theta_a_meas": "θa (rad, motor)", "force_meas": "force reading (N)",
+            "velocity_meas": "velocity (rad/s, gear output)"}
+
+
+def _resolution(robot: Robot, signal: str) -> float:
+    kind = _SIGNAL_RESOLUTION.get(signal)
+    if kind == "encoder" and robot.nonideal.encoder_quantization:
+        return robot.encoder_step
+    if kind == "force" and robot.nonideal.force_quantization:
+        return robot.force_step
+    return 0.0
+
+
+def step_test(robot: Robot, controller, step: float, *, duration: float = 1.0,
+              signal: str = "theta_a_meas", t_step: float = 0.0, n: int | None = None,
+              seed: int | None = 0, band: float = 0.02, **classify_kw) -> StepResult:
+    """Step the reference from 0 to ``step`` at ``t_step`` and read the response.
+
+    Parameters
+    ----------
+    robot : Robot
+    controller :
+        A controller piece or function (see :func:`handson_lab.robot.simulate`). Array gains run
+        one trial per gain.
+    step : float
+        Step size in the reference's unit (rad of the motor for a PD on ``theta_a``, N for a
+        force loop, ...).
+    duration : float
+        Seconds simulated.
+    signal : str
+        Logged signal read as the response (default: the encoder angle the PD controls).
+    t_step : float
+        When the step happens (s).
+    n : int, optional
+        Number of trials if not implied by the gains.
+    seed : int or None
+        Sensor-noise seed.
+    band : float
+        Settling band (fraction of the step).
+    **classify_kw :
+        Passed to :func:`~handson_lab.measure.classify_run` (``window``, ``chatter_rms``, ...).
+
+    Returns
+    -------
+    StepResult
+    """
+    if not math.isfinite(step) or step == 0:
+        raise ValueError(f"step must be a nonzero finite number, got {step!r}")
+    duration = positive(duration, "duration")
+    if not 0 <= t_step < duration:
+        raise ValueError(f"t_step must be in [0, duration), got {t_step!r}")
+    step_value = float(step)
+    tr = simulate(robot, controller, lambda t: np.where(t >= t_step, step_value, 0.0),
+                  duration, n=n, seed=seed)
+    y = tr.signal(signal)
+    res = _resolution(robot, signal)
+    metrics = [response_metrics(tr.t, y[b], step_value, initial=0.0, t_step=t_step, band=band,
+                                resolution=res) for b in range(tr.n_trials)]
+    verdicts = classify_trials(tr.t, tr.command, tr.voltage, tr.diverged_at,
+                               v_max=robot.params.v_max, **classify_kw)
+    return StepResult(tr, signal, metrics, verdicts, robot.params.v_max)
+
+
+@dataclass
+class GainSearch:
+    """Where, along a list of gains, the loop stops being stable (see :func:`gain_search`).
+
+    Attributes
+    ----------
+    gains : ndarray
+        The gains tried, ascending.
+    verdicts : list of Verdict
+        One per gain.
+    limit : float
+        The smallest gain that was not stable (``inf`` if all were stable).
+    last_stable : float
+        The largest gain below ``limit`` that was stable (``nan``-free: ``-inf`` if none).
+    """
+
+    gains: np.ndarray
+    verdicts: list[Verdict]
+    limit: float
+    last_stable: float
+
+    @property
+    def statuses(self) -> list[str]:
+        """The verdicts' status words, one per gain."""
+        return [v.status for v in self.verdicts]
+
+    def ties(self, other: "GainSearch") -> bool:
+        """Whether the two searches cannot tell their limits apart: their brackets
+        ``(last_stable, limit]`` overlap or touch."""
+        return self.last_stable <= other.limit and other.last_stable <= self.limit
+
+
+def gain_search(robot: Robot, make_controller: Callable[[np.ndarray], object], gains,
+                *, reference: float = 1.0, duration: float = 0.5, refine: int = 0,
+                seed: int | None = 0, **classify_kw) -> GainSearch:
+    """Find the gain where chatter or instability begins, by experiment.
+
+    Every gain is run as one trial of a single batch: a step of the reference to ``reference``
+    at t = 0, ``duration`` seconds long, classified by :func:`~handson_lab.measure.classify_run`
+    (the stated criterion: diverged, saturated over the final window, or voltage ripple above
+    ``chatter_rms``).
+
+    Parameters
+    ----------
+    robot : Robot
+    make_controller : callable
+        ``gains_array -> controller``; e.g. ``lambda k: PI(k, 10*k, "force")``.
+    gains : array_like
+        Gains to try (> 0); they are sorted.
+    reference : float
+        Step size.
+    duration : float
+        Seconds per trial.
+    refine : int
+        If > 0, run a second batch of ``refine`` gains spaced geometrically between the last
+        stable gain and the limit, and report the refined pair.
+    seed : int or None
+        Sensor-noise seed.
+    **classify_kw :
+        Passed to :func:`~handson_lab.measure.classify_run`.
+
+    Returns
+    -------
+    GainSearch
+
+    See Also
+    --------
+    pd_chatter_gain : Module 1's search, on a PD position loop.
+    handson_lab.experiments.force_chatter_gain : Modules 2 and 3's, on a force loop.
+    handson_lab.analysis.critical_gain : the limit a linear model predicts.
+    """
+    g = np.sort(finite_array(gains, "gains"))
+    if g.size == 0 or np.any(g <= 0):
+        raise ValueError("gains must be positive numbers")
+    if not (isinstance(refine, (int, np.integer)) and refine >= 0):
+        raise ValueError(f"refine must be a non-negative integer, got {refine!r}")
+
+    def run(gs):
+        tr = simulate(robot, make_controller(gs), reference, duration, n=gs.size, seed=seed)
+        if tr.n_trials != gs.size:
+            raise ValueError("make_controller(gains) must use the gains array as its gain "
+                             "(one trial per gain)")
+        return classify_trials(tr.t, tr.command, tr.voltage, tr.diverged_at,
+                               v_max=robot.params.v_max, **classify_kw)
+
+    verdicts = run(g)
+    limit, last = _limit_of(g, verdicts)
+    if refine and math.isfinite(limit) and math.isfinite(last):
+        gr = np.geomspace(last, limit, refine + 2)[1:-1]
+        vr = run(gr)
+        g = np.concatenate([g, gr])
+        verdicts = verdicts + vr
+        order = np.argsort(g, kind="stable")
+        g = g[order]
+        verdicts = [verdicts[k] for k in order]
+        limit, last = _limit_of(g, verdicts)
+    return GainSearch(g, verdicts, limit, last)
+
+
+def _limit_of(g: np.ndarray, verdicts: list[Verdict]) -> tuple[float, float]:
+    bad = [k for k, v in enumerate(verdicts) if v.unstable]
+    if not bad:
+        return math.inf, float(g[-1])
+    k = bad[0]
+    return float(g[k]), (float(g[k - 1]) if k > 0 else -math.inf)
+
+
+#: Module 1's lab 2 search: the proportional gains tried (V/rad, motor side; 0.12 decades
+#: apart, wide enough to bracket every limit of the notebook's non-ideality table), the step
+#: (one motor revolution, rad) and the seconds per trial.
+LAB_PD_GAINS = tuple(np.geomspace(10.0, 3000.0, 21))
+LAB_PD_STEP = 2.0 * math.pi
+LAB_PD_DURATION = 0.4
+
+
+def pd_chatter_gain(robot: Robot, kd: float, *, kp_grid=LAB_PD_GAINS, step: float = LAB_PD_STEP,
+                    duration: float = LAB_PD_DURATION, refine: int = 5, seed: int | None = 0,
+                    **classify_kw) -> GainSearch:
+    """Module 1's lab 2: where the PD position loop, its ``kd`` fixed, starts to chatter.
+
+    :func:`gain_search` over ``kp_grid`` with ``PD(kp, kd)`` on the encoder angle: each gain
+    steps the reference by ``step`` (rad of the motor) for ``duration`` seconds, judged by
+    :func:`~handson_lab.measure.classify_run`; then ``refine`` gains between the last stable
+    gain and the first that was not. The loop's practical limit is the result's ``limit``,
+    bracketed from below by its ``last_stable``.
+
+    Parameters
+    ----------
+    robot : Robot
+        Usually with the handle free (``Robot(environment=Free())``).
+    kd : float
+        Derivative gain (V*s/rad, on the filtered encoder velocity).
+    kp_grid : array_like
+        Proportional gains to try (V/rad).
+    step, duration : float
+        The step (rad, motor side) and seconds per trial.
+    refine : int
+        Gains added between the last stable gain and the limit.
+    seed : int or None
+        Sensor-noise seed.
+    **classify_kw :
+        Passed to :func:`~handson_lab.measure.classify_run`.
+
+    Returns
+    -------
+    GainSearch
+
+    Raises
+    ------
+    ValueError
+        If the limit is not inside the grid (the smallest gain already chatters, or none below
+        the largest does): the grid does not bracket it.
+
+    See Also
+    --------
+    handson_lab.experiments.force_chatter_gain : the same search on Modules 2 and 3's force loop.
+    """
+    from ..controllers import PD
+
+    found = gain_search(robot, lambda k: PD(k, kd), kp_grid, reference=step, duration=duration,
+                        refine=refine, seed=seed, **classify_kw)
+    if not found.gains[0] < found.limit < found.gains[-1]:
+        raise ValueError(f"the limit ({found.limit:.4g} V/rad) is not inside the gains tried "
+                         f"({found.gains[0]:.4g} to {found.gains[-1]:.4g} V/rad); widen kp_grid")
+    return found

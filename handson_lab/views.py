@@ -1,0 +1,340 @@
+"""What a slider redraws: figures built once and updated in place, fast enough to follow a drag.
+
+A view has ``update(result, label) -> Figure``: :class:`LoopView` shows a closed loop's step
+response beside its Bode magnitude, :class:`TraceView` a step test of the robot beside its
+voltage. The gain panels of :mod:`handson_lab.widgets` render a view's figure on every move;
+static figures, drawn once, are in :mod:`handson_lab.plots`. Both follow the conventions of
+:mod:`handson_lab.style`. A view keeps its axes, texts and legends and only moves data, and
+lays out its margins from a cache of text sizes (constrained layout would double a redraw's
+time); ``benchmarks/bench_widgets.py`` times a redraw.
+
+>>> import control
+>>> view = LoopView()
+>>> fig = view.update(control.tf([50.0], [1.0, 50.0]), "a first-order loop")
+>>> view.bode_title.get_text()
+'bandwidth 50 rad/s (7.96 Hz)'
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
+from matplotlib.transforms import ScaledTranslation
+
+from . import analysis
+from .measure.step import response_metrics
+from .measure.sweep import HALF_POWER_DB
+from .style import (INSTANT, LEVEL, UNSTABLE_STYLE, format_frequency, format_pole, format_time,
+                    half_power_label)
+
+__all__ = ["LoopView", "TraceView"]
+
+
+def _title(ax):
+    """A title as plain text at a fixed place: ``set_title`` would re-measure every tick label
+    on each redraw to dodge them, a large part of a slider's redraw time."""
+    place = ax.transAxes + ScaledTranslation(0, 4 / 72, ax.figure.dpi_scale_trans)
+    return ax.text(0.5, 1.0, "", transform=place, ha="center", va="bottom", fontsize=9)
+
+
+def _lean_axes(*axes):
+    """Few tick labels on the linear axes of a view that is redrawn often (text is costly)."""
+    for ax in axes:
+        ax.yaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))
+        if ax.get_xscale() == "linear":
+            ax.xaxis.set_major_locator(MaxNLocator(6, steps=[1, 2, 2.5, 5, 10]))
+
+
+class _RowLayout:
+    """Margins of a row of axes fitted to their labels, cheaply, on every redraw.
+
+    Constrained layout would keep the labels inside the figure too, but it measures every
+    artist twice per draw and doubles a slider's redraw time. Here only the strings that sit
+    in the margins are measured (tick labels, axis labels, the titles), from a cache of text
+    sizes, and the axes and their axis labels are placed from those sizes; matplotlib then
+    need not search for the axis labels' places either.
+    """
+
+    PAD = 5.0  # px (at 100 dpi) kept free at the figure's edge and between neighbours
+
+    def __init__(self, fig, axes, titles=()):
+        from matplotlib.backends.backend_agg import RendererAgg
+
+        self.fig, self.axes, self.titles = fig, list(axes), list(titles)
+        self._renderer = RendererAgg(1, 1, fig.dpi)
+        self._sizes: dict = {}
+
+    def _size(self, text: str, prop) -> tuple[float, float]:
+        """Width and height (px) of ``text`` set in ``prop``; several lines stacked."""
+        key = (text, hash(prop))
+        if key not in self._sizes:
+            lines = text.split("\n")
+            line_h = self._renderer.get_text_width_height_descent("lp", prop, False)[1]
+            w = max(self._renderer.get_text_width_height_descent(
+                s, prop, s.count("$") >= 2 and s.count("$") % 2 == 0)[0] for s in lines)
+            self._sizes[key] = (w, line_h * (1 + 1.2 * (len(lines) - 1)))
+        return self._sizes[key]
+
+    @staticmethod
+    def _tick_labels(axis) -> list[str]:
+        lo, hi = sorted(axis.get_view_interval())
+        slack = 1e-9 * max(abs(lo), abs(hi), 1e-300)
+        locs = [x for x in axis.get_major_locator()() if lo - slack <= x <= hi + slack]
+        return [s for s in axis.get_major_formatter().format_ticks(locs) if s]
+
+    def _tick_extent(self, axis) -> tuple[float, float, float]:
+        """Widest and tallest tick label (px) and the tick's length plus its pad (px)."""
+        tick = axis.get_major_ticks(1)[0]
+        prop = tick.label1.get_fontproperties()
+        sizes = [self._size(s, prop) for s in self._tick_labels(axis)] or [(0.0, 0.0)]
+        reach = (tick.get_tick_padding() + tick.get_pad()) * self.fig.dpi / 72
+        return max(w for w, _ in sizes), max(h for _, h in sizes), reach
+
+    def fit(self):
+        fig, pad = self.fig, self.PAD * self.fig.dpi / 100
+        width, height = fig.bbox.width, fig.bbox.height
+        lefts, rights, bottoms, tops, ylabel_at, xlabel_at = [], [], [], [], [], []
+        for ax in self.axes:
+            yw, _, yreach = self._tick_extent(ax.yaxis)
+            xw, xh, xreach = self._tick_extent(ax.xaxis)
+            label_pad = ax.yaxis.labelpad * fig.dpi / 72
+            ylab = ax.yaxis.label
+            ylab_h = self._size(ylab.get_text(), ylab.get_fontproperties())[1] \
+                if ylab.get_text() else 0.0
+            xlab = ax.xaxis.label
+            xlab_h = self._size(xlab.get_text(), xlab.get_fontproperties())[1] \
+                if xlab.get_text() else 0.0
+            ylabel_at.append(yreach + yw + label_pad)
+            xlabel_at.append(xreach + xh + ax.xaxis.labelpad * fig.dpi / 72)
+            # An end tick label reaches half its width past the axes' side.
+            lefts.append(max(ylabel_at[-1] + ylab_h, xw / 2))
+            rights.append(xw / 2)
+            bottoms.append(xlabel_at[-1] + xlab_h)
+            top = 0.0
+            for t in self.titles:
+                if t.axes is ax and t.get_text():
+                    top = max(top, 4 * fig.dpi / 72 + self._size(t.get_text(),
+                                                                 t.get_fontproperties())[1])
+            tops.append(top)
+        left = pad + lefts[0]
+        gaps = [pad + rights[k - 1] + lefts[k] for k in range(1, len(self.axes))]
+        right = pad + rights[-1]
+        bottom, top = pad + max(bottoms), pad + max(tops)
+        axes_w = (width - left - right - sum(gaps)) / len(self.axes)
+        axes_h = height - bottom - top
+        if axes_w <= 0 or axes_h <= 0:
+            raise ValueError("the figure is too small for its labels")
+        x = left
+        for k, ax in enumerate(self.axes):
+            ax.set_position([x / width, bottom / height, axes_w / width, axes_h / height])
+            ax.yaxis.set_label_coords(-ylabel_at[k] / axes_w, 0.5)
+            ax.xaxis.set_label_coords(0.5, -xlabel_at[k] / axes_h)
+            if k + 1 < len(self.axes):
+                x += axes_w + gaps[k]
+        return self.fig
+
+
+class LoopView:
+    """A step response beside a Bode magnitude plot of one closed loop, redrawn in place.
+
+    Built once; :meth:`update` moves the curves, the markers and the text to a new system
+    without re-creating axes, which keeps a slider's redraw fast. An unstable system clears the
+    curves and says "unstable" on both axes. The dashed and dotted reference lines (final
+    value, 2 % settling time, −3 dB level, bandwidth) are in the legends.
+
+    Parameters
+    ----------
+    ylabel : str
+        Label of the step response's axis.
+    omega : array, optional
+        Frequencies of the Bode plot (rad/s); default 0.1 to 10⁵ rad/s.
+    figsize : (float, float)
+        Inches.
+    n : int
+        Samples of the step response.
+    gain_scale : {"dB", "log"}
+        The Bode magnitude in dB (default: compared with the −3 dB line) or as |T| on a log
+        axis.
+    """
+
+    def __init__(self, *, ylabel: str = "output / reference", omega=None,
+                 figsize=(10.0, 3.4), n: int = 600, gain_scale: str = "dB"):
+        if gain_scale not in ("dB", "log"):
+            raise ValueError(f"gain_scale must be 'dB' or 'log', got {gain_scale!r}")
+        self.gain_scale = gain_scale
+        self.w = np.logspace(-1, 5, 300) if omega is None else np.asarray(omega, dtype=float)
+        self.n = n
+        self.fig = Figure(figsize=figsize)
+        self.ax_step, self.ax_bode = self.fig.subplots(1, 2)
+        (self.step_line,) = self.ax_step.plot([], [], color="tab:blue")
+        self.final_line = self.ax_step.axhline(1.0, color="0.5", ls=LEVEL, lw=0.6,
+                                               label="final value")
+        self.settle_line = self.ax_step.axvline(0.0, color="tab:blue", ls=INSTANT, lw=1,
+                                                label="2 % settling time")
+        (self.bode_line,) = self.ax_bode.plot(self.w, np.ones_like(self.w), color="tab:blue")
+        self.ax_bode.set_xscale("log")
+        if gain_scale == "log":
+            self.ax_bode.set_yscale("log")
+            self.ax_bode.yaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+            self.ax_bode.yaxis.set_minor_locator(NullLocator())
+        level_text = half_power_label(HALF_POWER_DB)
+        self.level_line = self.ax_bode.axhline(1.0, color="0.5", ls=LEVEL, lw=0.8,
+                                               label=level_text)
+        self.bw_line = self.ax_bode.axvline(1.0, color="tab:blue", ls=INSTANT, lw=1,
+                                            label="bandwidth")
+        self.ax_step.set_xlabel("time (s)")
+        self.ax_step.set_ylabel(ylabel)
+        self.ax_bode.set_xlabel("frequency ω (rad/s)")
+        # Plain-text tick labels: the default log labels are mathtext ("10^2"), whose parsing
+        # costs most of a redraw.
+        self.ax_bode.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        self.ax_bode.xaxis.set_minor_locator(NullLocator())  # 48 minor ticks: a third of a redraw
+        self.ax_bode.xaxis.set_major_locator(FixedLocator(
+            10.0 ** np.arange(math.floor(math.log10(self.w[0])),
+                              math.ceil(math.log10(self.w[-1])) + 1)))
+        _lean_axes(self.ax_step)
+        if gain_scale == "dB":
+            _lean_axes(self.ax_bode)
+        self.ax_bode.set_ylabel("magnitude (dB)" if gain_scale == "dB" else "magnitude |T|")
+        self.ax_bode.set_xlim(self.w[0], self.w[-1])
+        for ax in (self.ax_step, self.ax_bode):
+            ax.grid(True, which="major", alpha=0.3)  # minor log grid lines cost redraw time
+        # Fixed places (a "best" legend would search on every redraw): the step response
+        # rises to the top right, the closed-loop magnitude falls to the bottom right.
+        self.ax_step.legend(loc="lower right", fontsize=8)
+        self.ax_bode.legend(loc="lower left", fontsize=8)
+        self.step_title = _title(self.ax_step)
+        self.bode_title = _title(self.ax_bode)
+        self.warn = [ax.text(0.5, 0.5, "", transform=ax.transAxes, **UNSTABLE_STYLE)
+                     for ax in (self.ax_step, self.ax_bode)]
+        self._layout = _RowLayout(self.fig, (self.ax_step, self.ax_bode),
+                                  (self.step_title, self.bode_title))
+        self._layout.fit()
+
+    def update(self, T, label: str = "") -> Figure:
+        """Show closed loop ``T``; returns the figure."""
+        kind = analysis.stability(T)
+        stable = kind == "stable"
+        for txt in self.warn:
+            txt.set_text("" if stable else "unstable")
+        for artist in (self.step_line, self.final_line, self.settle_line, self.bode_line,
+                       self.level_line, self.bw_line):
+            artist.set_visible(stable)
+        for ax in (self.ax_step, self.ax_bode):
+            ax.get_legend().set_visible(stable)
+        if not stable:
+            worst = analysis.poles(T)[np.argmax(analysis.poles(T).real)]
+            self.step_title.set_text(f"{label}\nunstable: pole at {format_pole(worst)}")
+            self.bode_title.set_text("")
+            return self._layout.fit()
+        t, y = analysis.simulate_step(T, n=self.n)
+        g0 = analysis.dc_gain(T)
+        m = response_metrics(t, y, g0, initial=0.0)
+        self.step_line.set_data(t, y)
+        self.final_line.set_ydata([g0, g0])
+        self.settle_line.set_xdata([m.settling_time, m.settling_time])
+        self.ax_step.set_xlim(0, t[-1])
+        lo, hi = min(0.0, float(y.min())), max(float(y.max()), g0)
+        self.ax_step.set_ylim(lo - 0.05 * (hi - lo), hi + 0.08 * (hi - lo))
+        self.step_title.set_text(f"{label}\novershoot {m.overshoot:.1f} %, rise "
+                                 f"{format_time(m.rise_time)}, settling "
+                                 f"{format_time(m.settling_time)}")
+        mag = np.maximum(np.abs(analysis.response(T, self.w)), 1e-300)
+        level = abs(g0) * 10 ** (HALF_POWER_DB / 20)
+        if self.gain_scale == "dB":
+            mag_db = 20 * np.log10(mag)
+            self.bode_line.set_ydata(mag_db)
+            self.level_line.set_ydata([20 * math.log10(level)] * 2)
+            top = float(np.max(mag_db))
+            self.ax_bode.set_ylim(max(float(np.min(mag_db)), top - 120) - 5, top + 5)
+        else:
+            self.bode_line.set_ydata(mag)
+            self.level_line.set_ydata([level, level])
+            top = float(np.max(mag))
+            self.ax_bode.set_ylim(max(float(np.min(mag)), top * 1e-6) / 1.8, top * 1.8)
+        w_b = analysis.bandwidth(T)
+        self.bw_line.set_xdata([w_b, w_b])
+        self.bode_title.set_text(f"bandwidth {format_frequency(w_b)}")
+        return self._layout.fit()
+
+
+class TraceView:
+    """A step test on the (virtual) robot, redrawn in place: the response over its target and
+    settling band, and the voltage the controller commanded against the supply limit.
+
+    :meth:`update` takes a one-trial :class:`handson_lab.experiments.StepResult` (use
+    ``result.trial(k)`` for one of a batch; ``result.plot()`` draws one this way). A run classified as not stable says so in red. The
+    target (dashed), the settling band (dotted) and the supply limit (dashed) are in the
+    legends.
+
+    Parameters
+    ----------
+    ylabel : str
+        Label of the response's axis (with its unit).
+    v_max : float
+        Supply limit (V), drawn at ±``v_max``.
+    figsize : (float, float)
+        Inches.
+    """
+
+    def __init__(self, *, ylabel: str = "θa (rad, motor)", v_max: float = 24.0,
+                 figsize=(10.0, 3.4)):
+        self.fig = Figure(figsize=figsize)
+        self.ax_y, self.ax_v = self.fig.subplots(1, 2, sharex=True)
+        (self.y_line,) = self.ax_y.plot([], [], color="tab:blue", lw=1.2)
+        self.target_line = self.ax_y.axhline(0.0, color="0.4", ls=LEVEL, lw=0.8,
+                                             label="target")
+        self.band = [self.ax_y.axhline(0.0, color="0.6", ls=INSTANT, lw=0.8,
+                                       label="settling band" if k == 0 else None)
+                     for k in range(2)]
+        (self.v_line,) = self.ax_v.plot([], [], color="tab:orange", lw=0.8)
+        self.limit_lines = [self.ax_v.axhline(sign * v_max, color="tab:red", ls=LEVEL, lw=0.8,
+                                              label=f"±{v_max:g} V supply limit"
+                                              if sign > 0 else None)
+                            for sign in (1, -1)]
+        self.ax_v.set_ylim(-1.15 * v_max, 1.15 * v_max)
+        self.ax_y.set_xlabel("time (s)")
+        self.ax_v.set_xlabel("time (s)")
+        self.ax_y.set_ylabel(ylabel)
+        self.ax_v.set_ylabel("voltage command (V)")
+        for ax in (self.ax_y, self.ax_v):
+            ax.grid(True, alpha=0.3)
+        self.title_y = _title(self.ax_y)
+        _lean_axes(self.ax_y, self.ax_v)
+        self.warn = self.ax_y.text(0.5, 0.5, "", transform=self.ax_y.transAxes,
+                                   **UNSTABLE_STYLE)
+        # Fixed places: the response settles at the top right; the voltage, after its first
+        # burst, stays near zero, so its legend sits just above the lower limit line.
+        self.ax_y.legend(loc="lower right", fontsize=8)
+        self.ax_v.legend(loc="lower right", bbox_to_anchor=(1.0, 0.1), fontsize=8)
+        self._layout = _RowLayout(self.fig, (self.ax_y, self.ax_v), (self.title_y,))
+        self._layout.fit()
+
+    def update(self, result, label: str = "") -> Figure:
+        """Show trial 0 of ``result``; returns the figure."""
+        t, y = result.t, result.y[0]
+        u = result.trace.command[0]
+        m, verdict = result.metrics[0], result.verdicts[0]
+        target = result.target
+        self.y_line.set_data(t, y)
+        self.v_line.set_data(t, u)
+        self.target_line.set_ydata([target, target])
+        for line, sign in zip(self.band, (1, -1)):
+            line.set_ydata([target + sign * m.band] * 2)
+        self.ax_y.set_xlim(t[0], t[-1])
+        lo, hi = min(0.0, float(np.min(y))), max(float(np.max(y)), target)
+        span = (hi - lo) or 1.0
+        self.ax_y.set_ylim(lo - 0.05 * span, hi + 0.1 * span)
+        if verdict.unstable:
+            self.warn.set_text(verdict.status)
+            self.title_y.set_text(f"{label}\n{verdict.status} from t = "
+                                  f"{format_time(verdict.time)}")
+        else:
+            self.warn.set_text("")
+            self.title_y.set_text(f"{label}\novershoot {m.overshoot:.1f} %, rise "
+                                  f"{format_time(m.rise_time)}, settling "
+                                  f"{format_time(m.settling_time)}")
+        return self._layout.fit()
