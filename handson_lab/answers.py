@@ -46,7 +46,7 @@ import numpy as np
 
 __all__ = ["Answer", "ByHand", "record", "recorded", "clear", "write_key", "load_key",
            "read_key", "handout_order", "handout_value", "exercise_rank", "EXPECTED_KEYS",
-           "missing_keys",
+           "missing_keys", "record_tf",
            "ANSWERS_ENV", "DEFAULT_RTOL", "KEY_FORMAT", "GRADING_ARGUMENTS", "KEY_PATTERN"]
 
 #: When set, :func:`record` also appends each result to this file (JSON lines); the key command
@@ -315,6 +315,33 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
             fh.write(json.dumps(asdict(ans)) + "\n")
     if show:
         _show(ans)
+
+
+def record_tf(key: str, system, *, unit: str, poles: bool | str = False, note: str = "",
+              **kwargs) -> None:
+    """Record a SISO transfer function in one call: ``key.num``, ``key.den`` and ``key.poles``.
+
+    The coefficients (highest power first) are the system's, made monic (a transfer function
+    from :func:`handson_lab.symbolic.to_tf` already is); ``unit`` is the transfer function's
+    (``"rad/V"``), the numerator's coefficients carry it. With ``poles`` (True, or the poles'
+    note), the poles are recorded too (rad/s), highest real part first: real numbers when
+    they are all real. ``note`` goes to the numerator; ``kwargs`` (``exercise``, tolerances)
+    to every :func:`record`.
+    """
+    from .analysis import poles as system_poles, tf_coefficients   # python-control: not at import
+
+    num, den = tf_coefficients(system)
+    num, den = num / den[0], den / den[0]
+    record(f"{key}.num", num, unit=f"{unit} (coefficients, s^k)",
+           note=f"{note}; denominator monic" if note else "denominator monic", **kwargs)
+    record(f"{key}.den", den, unit="- (coefficients, s^k)", note="monic; highest power first",
+           **kwargs)
+    if poles:
+        p = system_poles(system)
+        values = (sorted(p.real, reverse=True) if np.all(p.imag == 0)
+                  else sorted(p, key=lambda z: (-z.real, -z.imag)))
+        record(f"{key}.poles", values, unit="rad/s",
+               note=poles if isinstance(poles, str) else "highest real part first", **kwargs)
 
 
 def _with_handout(value, unit: str, handout_unit: str = "") -> str:
