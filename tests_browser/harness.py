@@ -48,7 +48,7 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
                  "--disable-sync"]
 VIEWPORT = {"width": 1280, "height": 900}
 
-MAX_KEY_PRESSES = 100   # arrow presses to cross a slider's range (issue 7: "a few dozen")
+MAX_KEY_PRESSES = 50    # arrow presses to cross a slider's range (issue 7: "a few dozen")
 
 # What each check looks at; a report groups its problems by these names.
 CHECKS = {
