@@ -13,7 +13,6 @@ draw themselves through these functions (``SweepResult.plot()``, ``RippleScan.pl
 from __future__ import annotations
 
 import math
-import re
 
 import control
 import matplotlib.pyplot as plt
@@ -25,15 +24,12 @@ from . import analysis
 from .analysis import frequency_grid
 from .measure.step import response_metrics
 from .measure.sweep import HALF_POWER_DB, measured_bandwidth
-from .style import (INSTANT, LEVEL, MINUS, REF_COLOR, UNSTABLE_STYLE, db_text, format_frequency,
-                    format_pole, format_quantity, format_time, half_power_label)
+from .style import (DEFAULT_GAIN_LABEL, INSTANT, LEVEL, REF_COLOR, UNSTABLE_STYLE, db_label,
+                    db_text, format_frequency, format_pole, format_time, gain_unit_text,
+                    half_power_label, math_symbol)
 
 __all__ = ["bode_plot", "gain_plot", "step_plot", "root_locus_plot", "ripple_plot",
            "mark_unstable"]
-
-def _math_symbol(label: str) -> str:
-    """``K_p`` -> ``$K_p$`` (typeset with its subscript); anything else unchanged."""
-    return f"${label}$" if re.fullmatch(r"[A-Za-z]+_\{?[A-Za-z0-9]+\}?", label) else label
 
 
 # ---------------------------------------------------------------------------------------------
@@ -196,34 +192,9 @@ def _hz_axis(ax):
     sec.set_xlabel("frequency (Hz)", fontsize=9)
 
 
-def _split_unit(label: str) -> tuple[str, str]:
-    """``"gain |ω/V| ((rad/s)/V)"`` -> ``("gain |ω/V|", "(rad/s)/V")``: a trailing
-    parenthesised unit (parentheses may nest), or ``(label, "")``."""
-    label = label.rstrip()
-    if not label.endswith(")"):
-        return label, ""
-    depth = 0
-    for i in range(len(label) - 1, -1, -1):
-        depth += {")": 1, "(": -1}.get(label[i], 0)
-        if depth == 0:
-            return label[:i].rstrip(), label[i + 1:-1]
-    return label, ""
-
-
-_DEFAULT_GAIN_LABEL = "gain |G| (output/input)"
-
-
-def _db_label(gain_label: str) -> str:
-    """The axis label of a gain in dB: the gain's unit becomes the dB reference."""
-    name, unit = _split_unit(gain_label)
-    if gain_label == _DEFAULT_GAIN_LABEL or not unit:
-        return f"{name} (dB)"
-    return f"{name} (dB re 1 {unit})"
-
-
 def gain_plot(freq, gains, labels=None, *, freq_unit: str = "Hz", mark_bandwidth: bool = True,
               level_db: float = HALF_POWER_DB, reference: float | None = None,
-              title: str | None = None, gain_label: str = _DEFAULT_GAIN_LABEL,
+              title: str | None = None, gain_label: str = DEFAULT_GAIN_LABEL,
               scale: str | None = None, phases=None) -> Figure:
     """Bode gain plot of measured data against log frequency, with the −3 dB level marked.
 
@@ -319,7 +290,7 @@ def gain_plot(freq, gains, labels=None, *, freq_unit: str = "Hz", mark_bandwidth
         ax_ph.set_xlabel(f"frequency ({freq_unit})")
     else:
         ax.set_xlabel(f"frequency ({freq_unit})")
-    ax.set_ylabel(_db_label(gain_label) if scale == "dB" else gain_label)
+    ax.set_ylabel(db_label(gain_label) if scale == "dB" else gain_label)
     ax.grid(True, which="both", alpha=0.3)
     ref_name = "reference" if reference is not None else "lowest-frequency gain"
     refs = _reference_entries(ax, [(level_line, f"{ref_name} {db_text(level_db)} dB"),
@@ -450,14 +421,6 @@ def _locus_gains(G, crossing):
     return np.concatenate([[0.0], k0 * np.logspace(-6, 3, 1500)])
 
 
-def _gain_unit_text(gain_unit: str | None) -> str:
-    if gain_unit is None or not gain_unit.strip():
-        return " (unit not given)"
-    if gain_unit.strip() in ("1", "dimensionless", "-"):
-        return " (dimensionless)"
-    return f" {gain_unit.strip()}"
-
-
 def root_locus_plot(G, *, gain_unit: str | None = "", xlim=None, ylim=None,
                     title: str | None = None, label: str = "K") -> Figure:
     """Root locus of 1 + K G(s) = 0 for K >= 0, with the gain at the imaginary-axis crossing.
@@ -500,8 +463,8 @@ def root_locus_plot(G, *, gain_unit: str | None = "", xlim=None, ylim=None,
                 label="zeros")
     ax.axvline(0, color="0.5", lw=0.8)
     ax.axhline(0, color="0.5", lw=0.8)
-    unit = _gain_unit_text(gain_unit)
-    symbol = _math_symbol(label)
+    unit = gain_unit_text(gain_unit)
+    symbol = math_symbol(label)
     if crossing.bounded:
         w = crossing.omega
         ax.plot([0, 0], [w, -w], "s", color="tab:red", ms=7, ls="none",

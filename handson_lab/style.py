@@ -15,11 +15,13 @@ True
 from __future__ import annotations
 
 import math
+import re
 
 from .measure.sweep import HALF_POWER_DB
 
 __all__ = ["format_quantity", "format_time", "format_frequency", "format_pole", "db_text",
-           "half_power_label", "LEVEL", "INSTANT", "REF_COLOR", "MINUS", "UNSTABLE_STYLE"]
+           "half_power_label", "math_symbol", "split_unit", "db_label", "gain_unit_text",
+           "DEFAULT_GAIN_LABEL", "LEVEL", "INSTANT", "REF_COLOR", "MINUS", "UNSTABLE_STYLE"]
 
 #: Text drawn where a system or a run is unstable, instead of a diverging curve.
 UNSTABLE_STYLE = dict(color="tab:red", fontsize=16, fontweight="bold", ha="center",
@@ -143,3 +145,42 @@ def half_power_label(level_db: float) -> str:
     if abs(level_db - HALF_POWER_DB) < 1e-9:
         return f"half-power level (DC gain {db_text(level_db)} dB)"
     return f"DC gain {db_text(level_db)} dB"
+
+
+def math_symbol(label: str) -> str:
+    """``K_p`` -> ``$K_p$`` (typeset with its subscript); anything else unchanged."""
+    return f"${label}$" if re.fullmatch(r"[A-Za-z]+_\{?[A-Za-z0-9]+\}?", label) else label
+
+
+def split_unit(label: str) -> tuple[str, str]:
+    """``"gain |ω/V| ((rad/s)/V)"`` -> ``("gain |ω/V|", "(rad/s)/V")``: a trailing
+    parenthesised unit (parentheses may nest), or ``(label, "")``."""
+    label = label.rstrip()
+    if not label.endswith(")"):
+        return label, ""
+    depth = 0
+    for i in range(len(label) - 1, -1, -1):
+        depth += {")": 1, "(": -1}.get(label[i], 0)
+        if depth == 0:
+            return label[:i].rstrip(), label[i + 1:-1]
+    return label, ""
+
+
+DEFAULT_GAIN_LABEL = "gain |G| (output/input)"
+
+
+def db_label(gain_label: str) -> str:
+    """The axis label of a gain in dB: the gain's unit becomes the dB reference."""
+    name, unit = split_unit(gain_label)
+    if gain_label == DEFAULT_GAIN_LABEL or not unit:
+        return f"{name} (dB)"
+    return f"{name} (dB re 1 {unit})"
+
+
+def gain_unit_text(gain_unit: str | None) -> str:
+    """A gain's unit as a label's tail: " V/rad", " (dimensionless)" or " (unit not given)"."""
+    if gain_unit is None or not gain_unit.strip():
+        return " (unit not given)"
+    if gain_unit.strip() in ("1", "dimensionless", "-"):
+        return " (dimensionless)"
+    return f" {gain_unit.strip()}"

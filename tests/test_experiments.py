@@ -10,7 +10,7 @@ import scipy.optimize
 from handson_lab.controllers import PD, PI, lab_force_cascade, lab_velocity_pi
 from handson_lab.device import DEVICE
 from handson_lab.experiments import (
-    continuous_force, gain_search, pd_chatter_gain, sine_sweep, speed_test, step_test,
+    GainSearch, continuous_force, gain_search, pd_chatter_gain, sine_sweep, speed_test, step_test,
 )
 from handson_lab.measure import (
     LAB_FREQUENCIES, bode_gains, classify_run, fit_sine, measured_bandwidth, response_metrics,
@@ -254,3 +254,26 @@ def test_velocity_loop_tracks_at_low_frequency():
     # P-dominated above 1 Hz: Kp = 8 V/(rad/s) leaves ~13 % tracking error
     assert 0.8 < sw.gains[1] < 0.95
     assert sw.gains[0] > sw.gains[1]
+
+
+def test_pd_chatter_gain_is_the_gain_search_with_the_labs_protocol():
+    r = Robot(environment=Free())
+    kd = 4.6e-3
+    found = pd_chatter_gain(r, kd)
+    by_hand = gain_search(r, lambda k: PD(k, kd), np.geomspace(10.0, 3000.0, 21),
+                          reference=2 * math.pi, duration=0.4, refine=5)
+    assert found.limit == by_hand.limit and found.last_stable == by_hand.last_stable
+    assert found.ties(by_hand) and by_hand.ties(found)
+    # a bracket wholly above it does not tie with it
+    above = GainSearch(found.gains, found.verdicts, 4 * found.limit, 2 * found.limit)
+    assert not found.ties(above) and not above.ties(found)
+    with pytest.raises(ValueError, match="widen kp_grid"):
+        pd_chatter_gain(r, kd, kp_grid=[found.limit * 2, found.limit * 4])
+
+
+def test_step_result_plots_its_trace():
+    res = step_test(Robot(environment=Free()), PD([3.0, 300.0], [4.6e-3, 1e-3]), 2 * math.pi,
+                    duration=0.2)
+    fig = res.plot("a step", trial=1)
+    assert len(fig.axes) == 2
+    assert any(res.verdicts[1].status in t.get_text() for ax in fig.axes for t in ax.texts)

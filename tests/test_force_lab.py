@@ -6,7 +6,7 @@ import control
 import numpy as np
 import pytest
 
-from handson_lab import analysis
+from handson_lab import analysis, plots
 from handson_lab.experiments import (
     force_chatter_gain, force_loop_critical_gain, noise_chatter_gain, ripple_scan)
 from handson_lab.measure import classify_run, voltage_ripple
@@ -203,3 +203,20 @@ def test_lab_chatter_protocol_is_shared_and_staggered():
     ref = ex.force_chatter_gain(robot, grid, ex.LAB_FORCE_KI_RATIO, reference=pts[:2],
                                 seeds=range(2), refine=2)
     assert got.gain == ref.gain and list(got.per_seed) == list(ref.per_seed)
+
+
+def test_ripple_plot_draws_each_scan_and_the_criterion():
+    r = Robot()
+    gains = np.geomspace(2.0, 3000.0, 12)
+    scans = {"full robot": ripple_scan(r, gains), "linear robot": ripple_scan(
+        r.replace(nonideal=Nonidealities.linear()), gains)}
+    np.testing.assert_allclose(scans["full robot"].deflection_gains, gains * r.params.kf /
+                               r.params.Lh)
+    fig = plots.ripple_plot(scans, marks=[(100.0, "a mark", "linear robot")],
+                            noise_gain=noise_chatter_gain(r), deflection_axis=True)
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "full robot: voltage ripple" in labels and "linear robot: voltage ripple" in labels
+    assert any(lab.startswith("chatter criterion") for lab in labels) and "a mark" in labels
+    assert len(fig.axes) == 2
+    one = scans["full robot"].plot()
+    assert len(one.axes) == 1

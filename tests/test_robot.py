@@ -13,8 +13,8 @@ from handson_lab.device import DEVICE
 from handson_lab.models import rigid_motor_ss
 from handson_lab.models.plant import discretize_zoh, plant_model
 from handson_lab.robot import (
-    Clamped, Detached, Free, Hand, Nonidealities, PositionProfile, Robot, TorqueProfile,
-    simulate,
+    NONLINEAR, Clamped, Detached, Free, Hand, Nonidealities, PositionProfile, Robot,
+    TorqueProfile, flexure_scale, flexure_step, simulate,
 )
 
 N = DEVICE.rg * DEVICE.rc
@@ -390,3 +390,22 @@ def test_trace_trial_selects_one_row():
     np.testing.assert_array_equal(tr.trial(-1).voltage, tr.trial(1).voltage)
     with pytest.raises(IndexError):
         tr.trial(2)
+
+
+def test_the_linear_preset_switches_off_exactly_the_nonlinearities():
+    lin = Nonidealities.linear()
+    assert all(not getattr(lin, n) for n in NONLINEAR)
+    assert all(getattr(lin, n) for n in Nonidealities.names() if n not in NONLINEAR)
+    assert Nonidealities.ideal().replace(**{n: True for n in Nonidealities.names()
+                                            if n not in NONLINEAR}) == lin
+
+
+def test_one_step_of_each_flexure_reading():
+    p = DEVICE
+    assert flexure_step(p, "deflection") == p.q_defl
+    assert flexure_step(p, "force") == pytest.approx(0.05)          # the paper's resolution
+    assert Robot().force_step == flexure_step(p, "force")
+    for m in ("deflection", "torque", "force"):
+        assert flexure_step(p, m) == pytest.approx(p.q_defl * flexure_scale(p, m), rel=1e-15)
+    with pytest.raises(ValueError, match="flexure"):
+        flexure_scale(p, "velocity")

@@ -30,7 +30,7 @@ import numpy as np
 from .._args import defaults, finite_array, positive
 from ..analysis import CriticalGain
 from ..controllers import LAB_FORCE_GAINS, PI
-from ..measure.verdict import Verdict, classify_trials, voltage_ripple
+from ..measure.verdict import RunVerdict, classify_trials, voltage_ripple
 from ..models.environments import Clamped
 from ..robot.engine import simulate
 from ..robot.signals import flexure_scale
@@ -104,7 +104,7 @@ class ChatterGain:
         return self.searches[0].gains
 
     @property
-    def verdicts(self) -> list[Verdict]:
+    def verdicts(self) -> list[RunVerdict]:
         """The first seed's verdicts, one per gain in :attr:`gains`."""
         return self.searches[0].verdicts
 
@@ -386,7 +386,7 @@ class RippleScan:
         Voltage ripple over the final window, V RMS
         (:func:`~handson_lab.measure.voltage_ripple`); ``nan`` for a
         trial that diverged (its log holds still after it stopped).
-    verdicts : list of Verdict
+    verdicts : list of RunVerdict
         :func:`~handson_lab.measure.classify_run`'s verdict per gain.
     reading_scale : float
         The reading per radian of the flexure's deflection (:func:`~handson_lab.robot.
@@ -395,7 +395,7 @@ class RippleScan:
 
     gains: np.ndarray
     ripple: np.ndarray
-    verdicts: list[Verdict]
+    verdicts: list[RunVerdict]
     reading_scale: float = 1.0
 
     @property

@@ -23,7 +23,7 @@ import numpy as np
 
 from .._args import finite_array, positive
 from ..measure.step import StepMetrics, response_metrics
-from ..measure.verdict import Verdict, classify_trials
+from ..measure.verdict import RunVerdict, classify_trials
 from ..robot.engine import simulate
 from ..robot.signals import Trace
 from ..robot.virtual import Robot
@@ -44,7 +44,7 @@ class StepResult:
         The logged signal read as the response.
     metrics : list of StepMetrics
         Per trial (:func:`handson_lab.measure.response_metrics`).
-    verdicts : list of Verdict
+    verdicts : list of RunVerdict
         Per trial (:func:`handson_lab.measure.classify_run`).
     v_max : float
         The robot's supply limit (V), for the plot.
@@ -53,7 +53,7 @@ class StepResult:
     trace: Trace
     signal: str
     metrics: list[StepMetrics]
-    verdicts: list[Verdict]
+    verdicts: list[RunVerdict]
     v_max: float = 24.0
 
     @property
@@ -158,7 +158,7 @@ class GainSearch:
     ----------
     gains : ndarray
         The gains tried, ascending.
-    verdicts : list of Verdict
+    verdicts : list of RunVerdict
         One per gain.
     limit : float
         The smallest gain that was not stable (``inf`` if all were stable).
@@ -167,7 +167,7 @@ class GainSearch:
     """
 
     gains: np.ndarray
-    verdicts: list[Verdict]
+    verdicts: list[RunVerdict]
     limit: float
     last_stable: float
 
@@ -249,7 +249,7 @@ def gain_search(robot: Robot, make_controller: Callable[[np.ndarray], object], g
     return GainSearch(g, verdicts, limit, last)
 
 
-def _limit_of(g: np.ndarray, verdicts: list[Verdict]) -> tuple[float, float]:
+def _limit_of(g: np.ndarray, verdicts: list[RunVerdict]) -> tuple[float, float]:
     bad = [k for k, v in enumerate(verdicts) if v.unstable]
     if not bad:
         return math.inf, float(g[-1])
@@ -286,12 +286,8 @@ def pd_chatter_gain(robot: Robot, kd: float, *, kp_grid=LAB_PD_GAINS, step: floa
         Proportional gains to try (V/rad).
     step, duration : float
         The step (rad, motor side) and seconds per trial.
-    refine : int
-        Gains added between the last stable gain and the limit.
-    seed : int or None
-        Sensor-noise seed.
-    **classify_kw :
-        Passed to :func:`~handson_lab.measure.classify_run`.
+    refine, seed, **classify_kw :
+        As for :func:`gain_search` (the lab refines with 5 gains).
 
     Returns
     -------

@@ -21,6 +21,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "sweep": ("HALF_POWER_DB", "LAB_FREQUENCIES", "Bandwidth", "measured_bandwidth",
               "SweepResult"),
     "step": ("StepMetrics", "response_metrics"),
-    "verdict": ("Verdict", "classify_run", "classify_trials", "voltage_ripple",
+    "verdict": ("RunVerdict", "classify_run", "classify_trials", "voltage_ripple",
                 "CHATTER_CRITERION"),
 })

@@ -22,11 +22,11 @@ import numpy as np
 
 from .._args import defaults, finite_array, positive
 
-__all__ = ["Verdict", "classify_run", "classify_trials", "voltage_ripple", "CHATTER_CRITERION"]
+__all__ = ["RunVerdict", "classify_run", "classify_trials", "voltage_ripple", "CHATTER_CRITERION"]
 
 
 @dataclass(frozen=True)
-class Verdict:
+class RunVerdict:
     """How a run ended.
 
     Attributes
@@ -59,7 +59,7 @@ def _block_ripple(u: np.ndarray, block: int) -> np.ndarray:
 
 def classify_run(t, command, voltage=None, *, v_max: float = 24.0,
                  diverged_at: float = math.inf, window: float = 0.1, block: float = 0.005,
-                 chatter_rms: float = 1.0, saturated_fraction: float = 0.5) -> Verdict:
+                 chatter_rms: float = 1.0, saturated_fraction: float = 0.5) -> RunVerdict:
     """Classify one run from its motor command: the stated detection criterion.
 
     Criterion, in order:
@@ -110,7 +110,7 @@ def classify_run(t, command, voltage=None, *, v_max: float = 24.0,
 
     Returns
     -------
-    Verdict
+    RunVerdict
 
     See Also
     --------
@@ -132,7 +132,7 @@ def classify_run(t, command, voltage=None, *, v_max: float = 24.0,
     if not 0 < saturated_fraction <= 1:
         raise ValueError(f"saturated_fraction must be in (0, 1], got {saturated_fraction!r}")
     if math.isfinite(diverged_at):
-        return Verdict("diverged", float(diverged_at),
+        return RunVerdict("diverged", float(diverged_at),
                        f"a state left its physical bounds at t = {diverged_at:.4f} s")
     if t.size < 4:
         raise ValueError("need at least 4 samples to classify a run")
@@ -157,16 +157,16 @@ def classify_run(t, command, voltage=None, *, v_max: float = 24.0,
     if frac > saturated_fraction:
         nb = sat.size // nblk
         flags = sat[: nb * nblk].reshape(nb, nblk).mean(axis=1) > saturated_fraction
-        return Verdict("saturated", onset(flags),
+        return RunVerdict("saturated", onset(flags),
                        f"command beyond +-{v_max:g} V in {100 * frac:.0f} % of the final "
                        f"{window:g} s")
     level = voltage_ripple(t, v, window=window, block=block)
     if level > chatter_rms:
         flags = _block_ripple(v, nblk) > chatter_rms
-        return Verdict("chattering", onset(flags),
+        return RunVerdict("chattering", onset(flags),
                        f"voltage ripple {level:.2f} V RMS (> {chatter_rms:g} V) over the final "
                        f"{window:g} s")
-    return Verdict("stable", math.inf,
+    return RunVerdict("stable", math.inf,
                    f"voltage ripple {level:.3f} V RMS, saturated {100 * frac:.0f} % of the "
                    f"final {window:g} s")
 
@@ -210,7 +210,7 @@ def voltage_ripple(t, voltage, *, window: float = 0.1, block: float = 0.005):
 
 
 def classify_trials(t, command, voltage, diverged_at, *, v_max: float = 24.0,
-                    **criterion) -> list[Verdict]:
+                    **criterion) -> list[RunVerdict]:
     """:func:`classify_run` for every trial of a batch: ``command`` and ``voltage`` shaped
     ``(trials, samples)``, ``diverged_at`` one time per trial (as a
     :class:`~handson_lab.robot.Trace` holds them); ``criterion`` as for :func:`classify_run`."""
