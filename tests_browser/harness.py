@@ -337,7 +337,8 @@ _READ_PAGE_JS = r"""
       if (n.nodeType === 3) { s += n.textContent; return; }
       if (n.nodeType !== 1) return;
       const tag = n.tagName.toLowerCase();
-      if (['code', 'pre', 'script', 'style', 'mjx-container', 'kbd', 'samp'].includes(tag)) return;
+      if (['code', 'pre', 'script', 'style', 'mjx-container', 'kbd', 'samp',
+           'h1', 'h2', 'h3', 'h4', 'h5', 'h6'].includes(tag)) return;  // headings: checked apart
       if (n.classList.contains('MathJax') || n.classList.contains('jp-InternalAnchorLink')) return;
       n.childNodes.forEach(walk);
       if (['p', 'li', 'div', 'br', 'td', 'th'].includes(tag)) s += '\n';
@@ -750,8 +751,11 @@ def check_outputs(cells: list[dict], check: str, indices=None) -> list[Problem]:
                 probs.append(Problem(check, _where(c), f"shows {kind}: "
                                      + o["text"].strip()[-600:]))
     if skipped:
-        probs.append(Problem(check, f"cells {skipped[0]}-{skipped[-1]}", f"{len(skipped)} code "
-                             "cells did not run: execution stopped at the error above"))
+        where = (f"cell {skipped[0]}" if len(skipped) == 1 else
+                 f"cells {skipped[0]}-{skipped[-1]}")
+        probs.append(Problem(check, where, f"{len(skipped)} code cell"
+                             f"{'s' if len(skipped) > 1 else ''} did not run: execution stopped "
+                             "at the error above"))
     return probs
 
 

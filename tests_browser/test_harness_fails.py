@@ -18,7 +18,7 @@ EXPECTED = {
     "broken_markdown": ("markdown", ["3 H1 headings, expected exactly one",
                                      "shows literal # **"]),
     "raising_cell": ("runs", ["shows an error", "ValueError: this cell raises on purpose",
-                              "shows stderr output", "1 code cells did not run"]),
+                              "shows stderr output", "1 code cell did not run"]),
     "frozen_panel": ("sliders", ["the image did not change after a key press",
                                  "the image did not change after a drag"]),
     "fragile_after_panel": ("after-panels", ["AssertionError: the slider has moved"]),
