@@ -5,9 +5,10 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+BROWSER_STAMP := $(VENV)/.installed-browser
 export MPLBACKEND := Agg
 
-.PHONY: lab test unit notebooks html key bench clean test-min clean-notebooks
+.PHONY: lab test unit notebooks html key bench clean test-min clean-notebooks test-browser
 
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' || \
@@ -38,10 +39,10 @@ git-filter:
 clean-notebooks: $(STAMP)
 	$(STRIP) notebooks/*.ipynb
 
-# Jupyter refuses to run as root unless told; containers and lab machines often run as root.
+# tools/lab.py: the course's jupyter-config/ (no news pop-up), --no-browser where no display is,
+# the URL with its token printed on its own line, --allow-root as root.
 lab: $(STAMP)
-	MPLBACKEND=module://matplotlib_inline.backend_inline $(BIN)/jupyter lab notebooks \
-	  $$([ "$$(id -u)" = 0 ] && echo --allow-root)
+	$(BIN)/python tools/lab.py notebooks
 
 test: unit notebooks
 
@@ -62,8 +63,17 @@ html: $(STAMP)
 key: $(STAMP)
 	HANDSON_LAB_HEADLESS=1 $(BIN)/handson-lab key --out answer-key
 
-bench: $(STAMP)
+bench: $(BROWSER_STAMP)
 	$(BIN)/python benchmarks/run_all.py
+
+# JupyterLab in headless Chromium (Debian's chromium; .ci/run installs it), every notebook as a
+# student uses it: tests_browser/, screenshots and reports in build/browser/.
+$(BROWSER_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[browser]'
+	touch $(BROWSER_STAMP)
+
+test-browser: $(BROWSER_STAMP)
+	$(BIN)/python -m pytest -p no:cacheprovider tests_browser
 
 # The suite on the lowest supported versions of the runtime dependencies (constraints-min.txt).
 test-min:
