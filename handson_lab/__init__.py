@@ -32,5 +32,4 @@ __getattr__, __dir__, _ = lazy_exports(__name__, {name: () for name in (
     "params", "device", "measure", "matlog", "symbolic", "analysis", "models", "checks",
     "robot", "controllers", "experiments", "calibration", "style", "plots", "views", "widgets",
     "answers", "cli", "student", "markup", "grading", "sandbox",
-    "drivetrain",  # TEMPORARY(issue 8): the notebooks' old module, until they use models
 )})

@@ -352,15 +352,3 @@ def _crossing(num, den) -> CriticalGain:
         if stable_at(k * (1 - 1e-6)) and not stable_at(k * (1 + 1e-6)):
             return CriticalGain(k, w)
     return CriticalGain(math.inf, math.nan)
-
-
-# TEMPORARY(issue 8): the notebooks' old names, until they use the new ones.
-classify = stability
-p_gain_limit = critical_gain
-
-
-def bandwidth_from_gains(freq, gain, *, level_db: float = HALF_POWER_DB, reference=None):
-    from .measure.sweep import measured_bandwidth
-
-    return measured_bandwidth(freq, gain, level_db=level_db,
-                              reference="first" if reference is None else reference).hz

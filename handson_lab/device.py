@@ -105,9 +105,9 @@ _EXTRA = (
                 "the preloaded friction drive, kept small. The model has no stiction: inside "
                 "the creep band it is a viscous term (tau_c/omega_s), so a PD loop settles "
                 "without a friction dead band; the steady error a student sees comes from the "
-                "encoder's counts. Lumped at the rotor rather than the gearhead node because the rotor's inertia "
-                "is 26 times the gear node's, so the explicit per-step friction update stays "
-                "stable with a 26 times narrower creep band (see omega_s)"),
+                "encoder's counts. Lumped at the rotor rather than the gearhead node because the "
+                "rotor's inertia is 26 times the gear node's, so the explicit per-step friction "
+                "update stays stable with a 26 times narrower creep band (see omega_s)"),
     Parameter(
         "omega_s", "creep band of the Coulomb friction model (motor side)", 5.0, "rad/s",
         source="numerical choice",
@@ -208,17 +208,3 @@ LEAF_THICKNESS_TOLERANCE = Parameter(
             "the same strip, so they share one thickness. Width, length and Young's modulus "
             "keep their nominal values: the thickness enters the stiffness cubed, the width "
             "and the length only linearly")
-
-
-# Temporary, for the notebooks until they import these from handson_lab.models (issue 8).
-_MOVED = {"no_load_speed": "motor", "total_ratio": "motor", "hand_parameters": "environments",
-          "pivot_stiffness": "pivot", "pivot_beam_stiffness": "pivot", "AsBuiltPivot": "pivot",
-          "as_built_pivot": "pivot"}
-
-
-def __getattr__(name):
-    if name in _MOVED:
-        import importlib
-
-        return getattr(importlib.import_module(f"handson_lab.models.{_MOVED[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -580,12 +580,3 @@ def ripple_plot(scans, *, chatter_rms: float | None = None, window: float | None
     fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center",
                ncols=3 if deflection_axis else 2, fontsize=8)
     return fig
-
-
-# TEMPORARY(issue 8): the notebooks' old names, until they use views and style.
-def __getattr__(name):
-    if name in ("LoopView", "TraceView"):
-        from . import views
-
-        return getattr(views, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

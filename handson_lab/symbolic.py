@@ -330,8 +330,3 @@ def show(system, s: sp.Symbol | None = None, *, name: str | None = None, digits:
     from IPython.display import Math
 
     return Math(tf_latex(system, s, name=name, digits=digits))
-
-
-# TEMPORARY(issue 8): the notebooks' old names, until they use the new ones.
-transfer_function = solve_transfer_function
-routh_gain_limit = routh_critical_gain

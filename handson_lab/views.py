@@ -266,9 +266,9 @@ class TraceView:
     settling band, and the voltage the controller commanded against the supply limit.
 
     :meth:`update` takes a one-trial :class:`handson_lab.experiments.StepResult` (use
-    ``result.trial(k)`` for one of a batch; ``result.plot()`` draws one this way). A run classified as not stable says so in red. The
-    target (dashed), the settling band (dotted) and the supply limit (dashed) are in the
-    legends.
+    ``result.trial(k)`` for one of a batch; ``result.plot()`` draws one this way). A run
+    classified as not stable says so in red. The target (dashed), the settling band (dotted)
+    and the supply limit (dashed) are in the legends.
 
     Parameters
     ----------

@@ -37,8 +37,8 @@ def test_equations_of_motion_agree_with_state_space(handle, output):
     f = TwoInertiaDrive.from_table1(TABLE1).replace(bg=1e-6, bf=1e-4)
     eqs = drivetrain.equations_of_motion(handle)
     out = {"theta_a": S["Theta_a"], "theta_2": S["Theta_2"], "T_sens": S["T_sens"]}[output]
-    G = symbolic.to_tf(symbolic.solve_transfer_function(eqs, UNKNOWNS, out, S["T_act"]), drivetrain.s,
-                       f.subs())
+    G = symbolic.to_tf(symbolic.solve_transfer_function(eqs, UNKNOWNS, out, S["T_act"]),
+                       drivetrain.s, f.subs())
     checks.assert_same_tf(G, f.state_space(handle=handle, output=output), rtol=1e-8)
 
 

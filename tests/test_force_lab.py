@@ -38,7 +38,7 @@ def test_voltage_ripple_is_the_number_classify_judges():
 
 
 # -- the linear sampled-data prediction -------------------------------------------------------
-def test_sampled_data_limit_is_where_the_linear_robot_turns_unstable():
+def test_force_loop_critical_gain_is_where_the_linear_robot_turns_unstable():
     r = Robot(nonideal=LINEAR)
     lim = force_loop_critical_gain(r)
     assert 100 < lim.gain < 5000 and 0 < lim.omega < math.pi / r.sample_time
@@ -51,7 +51,7 @@ def test_sampled_data_limit_is_where_the_linear_robot_turns_unstable():
     assert tr.diverged[1] or late[1] > 2 * early[1], "just above it the oscillation must grow"
 
 
-def test_sampled_data_limit_tends_to_the_continuous_limit_as_sampling_gets_fast():
+def test_force_loop_critical_gain_tends_to_the_continuous_limit_as_sampling_gets_fast():
     r = Robot(nonideal=LINEAR.replace(computation_delay=False), ts=1e-6)
     pl, p = r.plant, r.params
     G = control.ss(pl.A, pl.B[:, :1], (p.kf / p.Lh) * pl.c_deflection[None, :], 0.0)
@@ -75,7 +75,7 @@ def test_force_limit_times_stiffness_is_a_position_limit():
     assert max(products) / min(products) < 1.005     # limit ~ 1/kf: the sensor is the spring
 
 
-def test_sampled_data_limit_rejects_what_it_cannot_predict():
+def test_force_loop_critical_gain_rejects_what_it_cannot_predict():
     with pytest.raises(ValueError, match="clamped"):
         force_loop_critical_gain(Robot(environment=Free()))
     with pytest.raises(ValueError, match="measure"):
@@ -138,7 +138,7 @@ def test_chatter_search_says_when_the_grid_misses_the_limit():
                            reference=0.01).torque_gain()
 
 
-def test_noise_limited_gain_follows_the_reading_noise():
+def test_noise_chatter_gain_follows_the_reading_noise():
     r = Robot()
     p = r.params
     sigma = (p.kf / p.Lh) * math.sqrt(p.sigma_defl**2 + p.q_defl**2 / 12)

@@ -31,7 +31,6 @@ LAYERS = [
     {"answers", "markup", "sandbox"},
     {"student", "grading"},
     {"cli"},
-    {"drivetrain"},          # TEMPORARY(issue 8): the notebooks' old module
 ]
 LEVEL = {unit: k for k, layer in enumerate(LAYERS) for unit in layer}
 

@@ -24,7 +24,7 @@ CLEAN = Nonidealities().replace(encoder_quantization=False, force_quantization=F
 
 # -- physics of the linear plant ---------------------------------------------------------------
 def test_rigid_detached_plant_matches_models_rigid_motor_ss():
-    # an independent model (models.py, the analysis notebooks' check) of the same motor
+    # an independent model (models/motor.py, the analysis notebooks' check) of the same motor
     p = DEVICE.replace(Jp=1e-30)            # Detached carries no pulley; rigid_motor_ss adds Jp
     pm = plant_model(p, Detached(), drive_compliance=False)
     assert pm.states == ("i", "theta_a", "omega_a")

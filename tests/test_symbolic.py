@@ -70,11 +70,11 @@ def test_routh_zero_in_first_column_uses_epsilon():
     assert r[2, 0].has(sp.Symbol("epsilon", positive=True))
 
 
-def test_routh_gain_limit():
-    assert symbolic.routh_gain_limit(s**3 + 2 * s**2 + 3 * s + K, K, s) == pytest.approx(6.0)
-    assert symbolic.routh_gain_limit(s**2 + 3 * s + K, K, s) == math.inf
+def test_routh_critical_gain():
+    assert symbolic.routh_critical_gain(s**3 + 2 * s**2 + 3 * s + K, K, s) == pytest.approx(6.0)
+    assert symbolic.routh_critical_gain(s**2 + 3 * s + K, K, s) == math.inf
     with pytest.raises(ValueError, match="unstable"):
-        symbolic.routh_gain_limit(s**3 - s**2 + s + K, K, s)
+        symbolic.routh_critical_gain(s**3 - s**2 + s + K, K, s)
 
 
 def test_tf_latex():

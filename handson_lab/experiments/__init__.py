@@ -24,22 +24,3 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
               "RippleScan", "ripple_scan"),
     "specs": ("SpeedResult", "speed_test", "ContinuousForce", "continuous_force"),
 })
-
-# TEMPORARY(issue 8): the notebooks' old names, until they use the new ones.
-_current = __getattr__
-_OLD = {"classify": ("..measure.verdict", "classify_run"),
-        "voltage_ripple": ("..measure.verdict", "voltage_ripple"),
-        "CHATTER_CRITERION": ("..measure.verdict", "CHATTER_CRITERION"),
-        "LAB_FREQUENCIES": ("..measure.sweep", "LAB_FREQUENCIES"),
-        "gain_limit": (".step", "gain_search"),
-        "sampled_data_limit": (".force", "force_loop_critical_gain"),
-        "noise_limited_gain": (".force", "noise_chatter_gain")}
-
-
-def __getattr__(name):
-    if name in _OLD:
-        import importlib
-
-        module, new = _OLD[name]
-        return getattr(importlib.import_module(module, __name__), new)
-    return _current(name)

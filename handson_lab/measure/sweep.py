@@ -36,8 +36,8 @@ LAB_FREQUENCIES = tuple(0.5 * k for k in range(1, 25))
 
 #: How the original lab names what its logs measured (``SweepResult.signal``), for axis labels.
 _GAIN_LABELS = {"force_meas": "|F / F_ref|", "f_all": "|F / F_ref|",
-                "velocity_meas": "|ω / ω_ref|", "v_all": "|ω / ω_ref|", "vel_all": "|ω / ω_ref|",
-                "theta_a_meas": "|θa / θref|"}
+                "velocity_meas": "|ω / ω_ref|", "v_all": "|ω / ω_ref|",
+                "vel_all": "|ω / ω_ref|", "theta_a_meas": "|θa / θref|"}
 
 
 @dataclass(frozen=True)

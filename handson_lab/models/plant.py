@@ -198,7 +198,8 @@ def discretize_zoh(A: np.ndarray, B: np.ndarray, ts: float) -> tuple[np.ndarray,
     is exact for inputs held constant over the sample, however stiff ``A`` is. This is what
     ``control.c2d(sys, ts, "zoh")`` computes too; the simulation calls this instead because it
     needs the bare matrices of a plant with extra inputs (friction, environment), many times,
-    without building a ``StateSpace`` each time. ``tests/test_robot.py`` checks the two agree.
+    without building a ``StateSpace`` each time; ``tests/test_robot.py`` checks it against
+    ``scipy.signal.cont2discrete``.
 
     See Also
     --------

@@ -93,6 +93,3 @@ class Nonidealities:
     def names(cls) -> tuple[str, ...]:
         """The switches' names, in order."""
         return tuple(f.name for f in dataclasses.fields(cls))
-
-    # TEMPORARY(issue 8): the notebooks' old name, until they call replace().
-    but = replace
