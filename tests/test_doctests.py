@@ -16,7 +16,12 @@ MODULES = sorted(m.name for m in pkgutil.walk_packages(handson_lab.__path__, "ha
 
 #: Modules whose docstrings show how they are used.
 DOCTESTED = {
-    "handson_lab.params", "handson_lab.device", "handson_lab.symbolic",
+    "handson_lab.params", "handson_lab.device", "handson_lab.symbolic", "handson_lab.analysis",
+    "handson_lab.style", "handson_lab.views",
+    "handson_lab.measure.sine", "handson_lab.measure.sweep", "handson_lab.measure.step",
+    "handson_lab.measure.verdict",
+    "handson_lab.experiments.step", "handson_lab.experiments.sweep",
+    "handson_lab.experiments.force", "handson_lab.experiments.specs",
     "handson_lab.models.motor", "handson_lab.models.drivetrain", "handson_lab.models.environments",
     "handson_lab.models.plant", "handson_lab.models.pivot",
     "handson_lab.robot", "handson_lab.robot.signals", "handson_lab.robot.nonideal",
