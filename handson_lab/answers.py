@@ -10,7 +10,8 @@ complex numbers (poles) are accepted; in JSON a complex number is ``{"re": .., "
 infinite value is the string ``"inf"`` (JSON has no infinity). :func:`load_key` undoes both.
 
 What grading needs is recorded where the notebook computes it: a tolerance (``rtol``,
-``atol``), the points, the other readings of the handout that are accepted
+``atol``, and ``factor`` for a value known only to within a factor, like a gain found on a
+geometric grid), the points, the other readings of the handout that are accepted
 (``alternatives={"Jg reflected through rg^2": J_b}``), and whether the value is *given* (stated
 in the handout or set as a parameter, like a 15 rad/s target, so that finding it in the student
 edition is no leak). A submission's own ``record`` calls are data only: the grader
@@ -20,7 +21,7 @@ The key file (``answer-key.json``) is an object::
 
     {"format": "handson-lab answer key 2",
      "answers": [{"key", "exercise", "value", "unit", "handout_value", "handout_unit",
-                  "note", "rtol", "atol", "points", "given",
+                  "note", "rtol", "atol", "factor", "points", "given",
                   "alternatives": [{"reading", "value"}]}, ...],
      "by_hand": [{"module", "grade_id", "exercise", "points"}, ...]}
 
@@ -60,7 +61,7 @@ DEFAULT_RTOL = 1e-2
 KEY_FORMAT = "handson-lab answer key 2"
 
 #: Arguments of :func:`record` that are for the instructor only: the student edition drops them.
-GRADING_ARGUMENTS = ("note", "alternatives", "rtol", "atol", "points", "given")
+GRADING_ARGUMENTS = ("note", "alternatives", "rtol", "atol", "factor", "points", "given")
 
 #: What a key looks like: ``m<module>.<name>[.<name>...]``.
 KEY_PATTERN = re.compile(r"^m[1-6](\.[A-Za-z0-9_]+)+$")
@@ -86,7 +87,7 @@ EXPECTED_KEYS: dict[str, tuple[str, ...]] = {
     "m3": (
         "m3.I", "m3.kfc", "m3.kfc_torsional", "m3.force.Kp_limit", "m3.limit_ratio",
         "m3.lab.Kp_chatter_stiff", "m3.lab.Kp_chatter_compliant", "m3.lab.kfc_estimated",
-        "m3.lab.kfc_analytic",
+        "m3.lab.kfc_analytic", "m3.lab.kfc_as_built",
     ),
 }
 
@@ -109,6 +110,9 @@ class Answer:
     rtol, atol : float
         A value ``got`` passes if ``|got - value| <= atol + rtol * |value|`` (element-wise for
         lists; see :func:`handson_lab.grading.compare`).
+    factor : float
+        A real value of the same sign also passes within this factor: ``value / factor <= got
+        <= value * factor`` (1: no such tolerance).
     points : float
         What the key is worth.
     given : bool
@@ -126,6 +130,7 @@ class Answer:
     exercise: str
     rtol: float = DEFAULT_RTOL
     atol: float = 0.0
+    factor: float = 1.0
     points: float = 1.0
     given: bool = False
     alternatives: tuple = ()
@@ -255,7 +260,7 @@ def handout_value(value, unit: str, handout_unit: str = ""):
 
 def record(key: str, value, *, unit: str, note: str = "", exercise: str | None = None,
            show: bool = True, rtol: float = DEFAULT_RTOL, atol: float = 0.0,
-           points: float = 1.0, given: bool = False,
+           factor: float = 1.0, points: float = 1.0, given: bool = False,
            alternatives: dict[str, Any] | None = None, handout_unit: str = "") -> None:
     """Register a result under ``key`` and show it in the notebook.
 
@@ -274,6 +279,11 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
     rtol, atol : float
         Tolerance of the grader: ``|got - value| <= atol + rtol * |value|``. Give ``atol`` for
         a value that may be zero (an overshoot, a pole at the origin).
+    factor : float
+        A tolerance by ratio, >= 1: a real value of the same sign within ``value / factor`` and
+        ``value * factor`` passes too. For a gain found on a geometric grid, the grid's step
+        ratio accepts one step either way (a linear ``rtol`` cannot: one step up is a larger
+        difference than one step down).
     points : float
         What the key is worth in a report (0: recorded for information only).
     given : bool
@@ -298,6 +308,8 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
     for name, tol in (("rtol", rtol), ("atol", atol), ("points", points)):
         if not isinstance(tol, numbers.Real) or not tol >= 0:
             raise ValueError(f"answer {key!r}: {name} must be a number >= 0, not {tol!r}")
+    if not isinstance(factor, numbers.Real) or not 1 <= factor < math.inf:
+        raise ValueError(f"answer {key!r}: factor must be a number >= 1, not {factor!r}")
     try:
         encoded = _encode(value)
         alts = tuple({"reading": str(reading), "value": _encode(v)}
@@ -306,7 +318,8 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
     except ValueError as exc:
         raise ValueError(f"answer {key!r}: {exc}") from None
     ans = Answer(key, encoded, unit, note, exercise or _exercise_from_key(key),
-                 rtol=float(rtol), atol=float(atol), points=float(points), given=bool(given),
+                 rtol=float(rtol), atol=float(atol), factor=float(factor), points=float(points),
+                 given=bool(given),
                  alternatives=alts, handout_unit=handout_unit)
     _RECORDS[key] = ans
     path = os.environ.get(ANSWERS_ENV)
@@ -318,7 +331,7 @@ def record(key: str, value, *, unit: str, note: str = "", exercise: str | None =
 
 
 def record_tf(key: str, system, *, unit: str, poles: bool | str = False, note: str = "",
-              **kwargs) -> None:
+              alternatives: dict[str, Any] | None = None, **kwargs) -> None:
     """Record a SISO transfer function in one call: ``key.num``, ``key.den`` and ``key.poles``.
 
     The coefficients (highest power first) are the system's, made monic (a transfer function
@@ -326,22 +339,50 @@ def record_tf(key: str, system, *, unit: str, poles: bool | str = False, note: s
     (``"rad/V"``), the numerator's coefficients carry it. With ``poles`` (True, or the poles'
     note), the poles are recorded too (rad/s), highest real part first: real numbers when
     they are all real. ``note`` goes to the numerator; ``kwargs`` (``exercise``, tolerances)
-    to every :func:`record`.
+    to every :func:`record`. ``alternatives`` maps a reading of the handout to the transfer
+    function it gives: each part (numerator, denominator, poles) that the reading changes gets
+    that reading as an accepted alternative.
+
+    In the student edition the instructor-only arguments go as in :func:`record`, and a note
+    given as ``poles`` becomes ``poles=True``.
     """
+    num, den, pol = _tf_parts(system, poles)
+    others = {reading: _tf_parts(other, poles) for reading, other in (alternatives or {}).items()}
+
+    def changed(part, value):
+        return {reading: parts[part] for reading, parts in others.items()
+                if not _same(parts[part], value)} or None
+
+    record(f"{key}.num", num, unit=f"{unit} (coefficients, s^k)",
+           note=f"{note}; denominator monic" if note else "denominator monic",
+           alternatives=changed(0, num), **kwargs)
+    record(f"{key}.den", den, unit="- (coefficients, s^k)", note="monic; highest power first",
+           alternatives=changed(1, den), **kwargs)
+    if poles:
+        record(f"{key}.poles", pol, unit="rad/s",
+               note=poles if isinstance(poles, str) else "highest real part first",
+               alternatives=changed(2, pol), **kwargs)
+
+
+def _tf_parts(system, poles) -> tuple:
+    """Monic numerator and denominator, and (if ``poles``) the poles as :func:`record_tf`
+    records them."""
     from .analysis import poles as system_poles, tf_coefficients   # python-control: not at import
 
     num, den = tf_coefficients(system)
     num, den = num / den[0], den / den[0]
-    record(f"{key}.num", num, unit=f"{unit} (coefficients, s^k)",
-           note=f"{note}; denominator monic" if note else "denominator monic", **kwargs)
-    record(f"{key}.den", den, unit="- (coefficients, s^k)", note="monic; highest power first",
-           **kwargs)
+    values = None
     if poles:
         p = system_poles(system)
         values = (sorted(p.real, reverse=True) if np.all(p.imag == 0)
                   else sorted(p, key=lambda z: (-z.real, -z.imag)))
-        record(f"{key}.poles", values, unit="rad/s",
-               note=poles if isinstance(poles, str) else "highest real part first", **kwargs)
+    return num, den, values
+
+
+def _same(a, b) -> bool:
+    """Whether two recorded values are equal but for round-off (a reading that changes nothing)."""
+    a, b = np.asarray(a, dtype=complex), np.asarray(b, dtype=complex)
+    return a.shape == b.shape and bool(np.allclose(a, b, rtol=1e-9, atol=0.0))
 
 
 def _with_handout(value, unit: str, handout_unit: str = "") -> str:
@@ -363,11 +404,20 @@ def _show(ans: Answer) -> None:
         print(text)
         return
     hv, hu = handout_value(ans.value, ans.unit, ans.handout_unit)
-    beside = "" if hu == ans.unit else f" ({_fmt(hv)} {hu})"
-    note = f" — {ans.note}" if ans.note else ""
-    alts = "".join(f"; also accepted, {a['reading']}: `{_fmt(a['value'])}`"
+    beside = "" if hu == ans.unit else f" ({_fmt(hv)} {_md_text(hu)})"
+    note = f" — {_md_text(ans.note)}" if ans.note else ""
+    alts = "".join(f"; also accepted, {_md_text(a['reading'])}: `{_fmt(a['value'])}`"
                    for a in ans.alternatives)
-    display(Markdown(f"**`{ans.key}`** = `{_fmt(ans.value)}` {ans.unit}{beside}{note}{alts}"))
+    display(Markdown(f"**`{ans.key}`** = `{_fmt(ans.value)}` {_md_text(ans.unit)}{beside}{note}"
+                     f"{alts}"))
+
+
+_MARKDOWN_SPECIAL = re.compile(r"([\\`*_{}\[\]<>#|$~])")
+
+
+def _md_text(text: str) -> str:
+    """``text`` as literal Markdown: ``N*m/rad`` and ``kfc*Lh`` without italics, ``$`` no math."""
+    return _MARKDOWN_SPECIAL.sub(r"\\\1", str(text))
 
 
 def recorded() -> list[Answer]:
@@ -407,7 +457,8 @@ def _tolerance(a: Answer) -> str:
     parts = [f"{a.rtol * 100:.3g} %"]
     if a.atol:
         parts.append(f"± {a.atol:.3g} {a.unit}")
-    return " + ".join(parts)
+    text = " + ".join(parts)
+    return text + (f", or within a factor {a.factor:.3g}" if a.factor > 1 else "")
 
 
 def _cell(text: str) -> str:
@@ -418,8 +469,8 @@ def _markdown(answers: list[Answer], by_hand: list[ByHand]) -> str:
     out = ["# HandsOn-SEA answer key", "",
            "In the order of the handout's exercises. Values in SI units, with the handout's "
            "units beside them (\"= SI\" where the handout prints SI). A value passes if "
-           "|got − value| ≤ atol + rtol·|value| (its tolerance), or if it matches an "
-           "accepted reading. *Given* values are stated in the handout or set as parameters.", ""]
+           "|got − value| ≤ atol + rtol·|value| (its tolerance; with a factor f, also if "
+           "value/f ≤ got ≤ value·f), or if it matches an accepted reading. *Given* values are stated in the handout or set as parameters.", ""]
     modules = sorted({a.module for a in answers} | {b.module for b in by_hand})
     for module in modules:
         out += [f"## Module {module[1:]}", "",
@@ -467,11 +518,11 @@ def write_key(answers: Iterable[Answer], out_dir: str | os.PathLike,
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["key", "exercise", "value", "unit", "handout_value", "handout_unit", "rtol",
-                "atol", "points", "given", "alternatives", "note"])
+                "atol", "factor", "points", "given", "alternatives", "note"])
     for a, d in zip(answers, rows):
         w.writerow([a.key, a.exercise, json.dumps(a.value), a.unit,
                     json.dumps(d["handout_value"]), d["handout_unit"], a.rtol, a.atol,
-                    f"{a.points:g}", "yes" if a.given else "",
+                    f"{a.factor:g}", f"{a.points:g}", "yes" if a.given else "",
                     json.dumps({x["reading"]: x["value"] for x in a.alternatives})
                     if a.alternatives else "", a.note])
     paths["csv"].write_text(buf.getvalue(), encoding="utf-8")

@@ -10,7 +10,8 @@ Verdicts, per key of the submission's module:
 ``right``
     Within the key's tolerance: ``|got - value| <= atol + rtol * |value|``, element-wise for
     lists (with a round-off floor of ``1e-9`` times the list's largest entry, so that a pole at
-    the origin or a zero coefficient compares), ``inf`` only for ``inf``.
+    the origin or a zero coefficient compares), ``inf`` only for ``inf``; or, for a key with a
+    ``factor``, a real value of the same sign within that factor of the key's.
 ``alternative``
     Matches an accepted reading of the handout (full points; the feedback names the reading).
 ``wrong``
@@ -110,7 +111,7 @@ def _numbers(v):
     return [v], False
 
 
-def _close(got, expected, rtol: float, atol: float, floor: float) -> bool:
+def _close(got, expected, rtol: float, atol: float, floor: float, factor: float = 1.0) -> bool:
     try:
         g, e = complex(got), complex(expected)
     except (TypeError, ValueError):
@@ -119,10 +120,16 @@ def _close(got, expected, rtol: float, atol: float, floor: float) -> bool:
         return g == e
     if cmath.isnan(g):
         return False
-    return abs(g - e) <= max(atol + rtol * abs(e), floor)
+    if abs(g - e) <= max(atol + rtol * abs(e), floor):
+        return True
+    if factor > 1 and g.imag == 0 and e.imag == 0 and g.real * e.real > 0:
+        ratio = g.real / e.real
+        return max(ratio, 1 / ratio) <= factor * (1 + 1e-12)
+    return False
 
 
-def _matches(got, expected, rtol: float, atol: float) -> tuple[bool, str]:
+def _matches(got, expected, rtol: float, atol: float,
+             factor: float = 1.0) -> tuple[bool, str]:
     g, g_list = _numbers(got)
     e, e_list = _numbers(expected)
     if g is None or e is None:
@@ -132,7 +139,8 @@ def _matches(got, expected, rtol: float, atol: float) -> tuple[bool, str]:
         return False, f"expected {what}"
     finite = [abs(complex(x)) for x in e if not cmath.isinf(complex(x))]
     floor = ROUND_OFF * max(finite) if e_list and finite else 0.0
-    bad = [k for k, (x, y) in enumerate(zip(g, e)) if not _close(x, y, rtol, atol, floor)]
+    bad = [k for k, (x, y) in enumerate(zip(g, e))
+           if not _close(x, y, rtol, atol, floor, factor)]
     if not bad:
         return True, ""
     return False, (f"entries {', '.join(str(k + 1) for k in bad)} differ" if e_list else "")
@@ -144,23 +152,29 @@ def compare(answer: Answer, got) -> tuple[str, str]:
     ``got`` is JSON-ready as recorded (``"inf"``, ``{"re", "im"}``, lists). The verdict is
     ``right``, ``alternative`` (with the reading as detail) or ``wrong``.
     """
-    ok, why = _matches(got, answer.value, answer.rtol, answer.atol)
+    ok, why = _matches(got, answer.value, answer.rtol, answer.atol, answer.factor)
     if ok:
         return "right", ""
     for alt in answer.alternatives:
-        if _matches(got, alt["value"], answer.rtol, answer.atol)[0]:
+        if _matches(got, alt["value"], answer.rtol, answer.atol, answer.factor)[0]:
             return "alternative", alt["reading"]
     return "wrong", why
 
 
 def _record_cells(nb) -> dict[str, int]:
-    """For each key written literally in a code cell (``record("m1.x", ...)``), that cell."""
+    """For each key written literally in a code cell (``record("m1.x", ...)``), that cell
+    (``record_tf("m1.G", ...)`` records ``m1.G.num``, ``.den`` and ``.poles``)."""
     found: dict[str, int] = {}
     for i, cell in enumerate(nb.get("cells", [])):
         if cell.get("cell_type") == "code":
-            for m in re.finditer(r"""record\(\s*(?:key\s*=\s*)?["']([^"']+)["']""",
-                                 str(cell.get("source", ""))):
-                found.setdefault(m.group(1), i)
+            source = cell.get("source", "")
+            source = "".join(map(str, source)) if isinstance(source, list) else str(source)
+            for m in re.finditer(r"""\brecord(_tf)?\(\s*(?:key\s*=\s*)?["']([^"']+)["']""",
+                                 source):
+                keys = ([m.group(2) + part for part in (".num", ".den", ".poles")]
+                        if m.group(1) else [m.group(2)])
+                for key in keys:
+                    found.setdefault(key, i)
     return found
 
 
@@ -178,7 +192,8 @@ def _why_missing(key: str, run: Run, cells: dict[str, int]) -> tuple[str, str]:
         return "not run", f"{where} did not run: {run.stopped or 'the run stopped'}"
     if cell.status in ("timeout", "output limit"):
         return "timeout", f"{where}: {cell.evalue}"
-    if cell.ename == "NotImplementedError" or "Unsolved" in cell.evalue:
+    if (cell.ename == "NotImplementedError" or "Unsolved" in cell.evalue
+            or "not computed yet" in cell.evalue):
         return "missing", f"not done yet ({where}: {cell.evalue})"
     if cell.status == "kernel died":
         return "error", f"{where}: {cell.evalue}"

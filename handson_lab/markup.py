@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 __all__ = ["BEGIN", "END", "MarkupError", "Region", "solution_metadata", "answer_metadata",
            "exercise_of", "nbgrader_meta", "regions", "strip_markers", "check_markup",
-           "prose_answers", "parse_code", "bound_names", "read_names", "is_record_call"]
+           "prose_answers", "parse_code", "bound_names", "read_names", "is_record_call",
+           "RECORDERS"]
 
 BEGIN = "### BEGIN SOLUTION"
 END = "### END SOLUTION"
@@ -185,7 +186,7 @@ def check_markup(nb, module: str | None = None) -> list[str]:
                 if parse_code(textwrap.dedent(r.body)) is None:
                     problems.append(f"cell {i}: the region at line {r.start + 1} is not whole "
                                     "Python statements")
-                if re.search(r"\brecord\s*\(", r.body):
+                if re.search(r"\brecord(_tf)?\s*\(", r.body):
                     problems.append(f"cell {i}: record(...) inside a solution region (keep it "
                                     "visible, after the region)")
     return problems
@@ -278,26 +279,154 @@ def bound_names(node) -> list[str]:
     return v.names
 
 
+#: The functions that record answers (:mod:`handson_lab.answers`).
+RECORDERS = ("record", "record_tf")
+
+
 def is_record_call(node) -> bool:
-    """Whether ``node`` is a call ``record(...)`` or ``answers.record(...)``."""
-    return isinstance(node, ast.Call) and (getattr(node.func, "id", None) == "record"
-                                           or getattr(node.func, "attr", None) == "record")
+    """Whether ``node`` is a call ``record(...)``, ``record_tf(...)`` or ``answers.record(...)``."""
+    return isinstance(node, ast.Call) and (getattr(node.func, "id", None) in RECORDERS
+                                           or getattr(node.func, "attr", None) in RECORDERS)
 
 
 def read_names(node) -> set[str]:
-    """Names ``node`` reads, not counting the instructor-only arguments of ``record`` calls."""
+    """Names ``node`` reads from outside itself, as Python evaluates it.
+
+    A name counts when it is read before ``node`` binds it (``x = x + 1`` reads ``x``; ``for k
+    in ks: f(k)`` does not read ``k``), and a function's, lambda's, class's or comprehension's
+    names count unless they are its own (parameters, names it assigns, loop variables). The
+    instructor-only arguments of ``record`` calls are not counted.
+    """
+    reads: set[str] = set()
+    _Reads(reads, set()).visit(node)
+    return reads
+
+
+class _Reads(ast.NodeVisitor):
+    """Collects free reads in evaluation order; ``stored`` holds what this scope bound so far."""
+
+    def __init__(self, reads: set[str], stored: set[str]):
+        self.reads, self.stored = reads, stored
+
+    def _scope(self, body_nodes, own: set[str]):
+        inner: set[str] = set()
+        sub = _Reads(inner, set(own))
+        for n in body_nodes:
+            sub.visit(n)
+        self.reads |= {x for x in inner if x not in own and x not in self.stored}
+
+    def visit_Name(self, node):
+        if isinstance(node.ctx, ast.Load):
+            if node.id not in self.stored:
+                self.reads.add(node.id)
+        else:
+            self.stored.add(node.id)
+
+    def visit_Call(self, node):
+        self.visit(node.func)
+        args = list(node.args) + list(node.keywords)
+        if is_record_call(node):
+            args = [a for a in args
+                    if not (isinstance(a, ast.keyword) and a.arg in _grading_arguments())]
+        for a in args:
+            self.visit(a)
+
+    def visit_Assign(self, node):
+        self.visit(node.value)
+        for t in node.targets:
+            self.visit(t)
+
+    def visit_AugAssign(self, node):
+        if isinstance(node.target, ast.Name) and node.target.id not in self.stored:
+            self.reads.add(node.target.id)
+        self.visit(node.value)
+        self.visit(node.target)
+
+    def visit_AnnAssign(self, node):
+        if node.value is not None:
+            self.visit(node.value)
+        self.visit(node.annotation)
+        self.visit(node.target)
+
+    def visit_NamedExpr(self, node):
+        self.visit(node.value)
+        self.visit(node.target)
+
+    def visit_For(self, node):
+        self.visit(node.iter)
+        self.visit(node.target)
+        for n in node.body + node.orelse:
+            self.visit(n)
+
+    visit_AsyncFor = visit_For
+
+    def _function(self, node, body):
+        args = node.args
+        for d in list(args.defaults) + [d for d in args.kw_defaults if d is not None]:
+            self.visit(d)
+        own = {a.arg for a in args.posonlyargs + args.args + args.kwonlyargs}
+        own |= {a.arg for a in (args.vararg, args.kwarg) if a is not None}
+        stmts = body if isinstance(body, list) else [body]
+        declared = {n for s in stmts for x in ast.walk(s)
+                    if isinstance(x, (ast.Global, ast.Nonlocal)) for n in x.names}
+        for s in stmts:
+            own |= set(bound_names(s)) if not isinstance(body, ast.expr) else set()
+        self._scope(stmts, own - declared)
+
+    def visit_FunctionDef(self, node):
+        for d in node.decorator_list:
+            self.visit(d)
+        if node.returns is not None:
+            self.visit(node.returns)
+        self._function(node, node.body)
+        self.stored.add(node.name)
+
+    visit_AsyncFunctionDef = visit_FunctionDef
+
+    def visit_Lambda(self, node):
+        self._function(node, node.body)
+
+    def visit_ClassDef(self, node):
+        for n in node.decorator_list + node.bases + [k.value for k in node.keywords]:
+            self.visit(n)
+        own = {x for s in node.body for x in bound_names(s)}
+        self._scope(node.body, own)
+        self.stored.add(node.name)
+
+    def _comprehension(self, node, elements):
+        first, *rest = node.generators
+        self.visit(first.iter)  # evaluated in the enclosing scope
+        own = {x.id for g in node.generators for x in ast.walk(g.target)
+               if isinstance(x, ast.Name)}
+        parts = [first.target, *first.ifs]
+        for g in rest:
+            parts += [g.iter, g.target, *g.ifs]
+        self._scope(parts + elements, own)
+
+    def visit_ListComp(self, node):
+        self._comprehension(node, [node.elt])
+
+    visit_SetComp = visit_GeneratorExp = visit_ListComp
+
+    def visit_DictComp(self, node):
+        self._comprehension(node, [node.key, node.value])
+
+    def visit_Import(self, node):
+        for alias in node.names:
+            self.stored.add(alias.asname or alias.name.split(".")[0])
+
+    visit_ImportFrom = visit_Import
+
+    def visit_ExceptHandler(self, node):
+        if node.type is not None:
+            self.visit(node.type)
+        if node.name:
+            self.stored.add(node.name)
+        for n in node.body:
+            self.visit(n)
+
+
+def _grading_arguments():
     from .answers import GRADING_ARGUMENTS
 
-    names, todo = set(), [node]
-    while todo:
-        n = todo.pop()
-        if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load):
-            names.add(n.id)
-        children = list(ast.iter_child_nodes(n))
-        if is_record_call(n):
-            children = [c for c in children
-                        if not (isinstance(c, ast.keyword) and c.arg in GRADING_ARGUMENTS)]
-        todo += children
-    return names
-
-
+    return GRADING_ARGUMENTS

@@ -32,8 +32,8 @@ def test_record_encodes_inf_complex_and_lists(tmp_path, capsys):
     md = paths["md"].read_text()
     assert "| `m1.c` | pre-lab 4 | 3 | s | 3000 ms |" in md
     csv = paths["csv"].read_text().splitlines()
-    assert csv[0] == ("key,exercise,value,unit,handout_value,handout_unit,rtol,atol,points,"
-                      "given,alternatives,note") and len(csv) == 4
+    assert csv[0] == ("key,exercise,value,unit,handout_value,handout_unit,rtol,atol,factor,"
+                      "points,given,alternatives,note") and len(csv) == 4
 
 
 @pytest.mark.parametrize("key, value, unit, match", [
@@ -43,6 +43,22 @@ def test_record_encodes_inf_complex_and_lists(tmp_path, capsys):
 def test_bad_records_name_the_key(key, value, unit, match):
     with pytest.raises(ValueError, match=match):
         answers.record(key, value, unit=unit)
+
+
+def test_the_display_is_literal_markdown(monkeypatch):
+    """Units and notes with * or _ are shown as written, not as italics (in a kernel)."""
+    shown = []
+    monkeypatch.setattr("IPython.get_ipython", lambda: object())
+    monkeypatch.setattr("IPython.display.display", lambda obj: shown.append(obj.data))
+    answers.record("m3.kfc_torsional", 8.79, unit="N*m/rad", note="kfc*Lh; I = w*t^3/12",
+                   alternatives={"with I = w*t^3, theta_a": 105.5})
+    text = shown[-1]
+    assert "N\\*m/rad" in text and "kfc\\*Lh; I = w\\*t^3/12" in text
+    assert "with I = w\\*t^3, theta\\_a: `105.5`" in text
+    import markdown_it
+
+    html = markdown_it.MarkdownIt().render(text)
+    assert "<em>" not in html and "N*m/rad" in html and "kfc*Lh" in html
 
 
 def test_rerecording_replaces_and_missing_keys():
@@ -76,7 +92,7 @@ def test_key_command_executes_notebooks_and_writes_the_key(tmp_path):
     assert [d["key"] for d in data] == ["m1.x", "m1.y"]
     assert data[0] == {"key": "m1.x", "value": 2.5, "unit": "s", "note": "demo",
                        "exercise": "pre-lab 1", "rtol": answers.DEFAULT_RTOL, "atol": 0.0,
-                       "points": 1.0, "given": False, "alternatives": [],
+                       "factor": 1.0, "points": 1.0, "given": False, "alternatives": [],
                        "handout_unit": "ms", "handout_value": 2500.0}
     assert (out / "answer-key.md").exists() and (out / "answer-key.csv").exists()
     assert nb.read_bytes() == before  # the notebook on disk is never written
@@ -100,7 +116,7 @@ def test_key_command_fails_on_a_failing_notebook(tmp_path):
 
 
 def test_grading_fields_handout_order_and_units(tmp_path):
-    answers.record("m1.lab.Kp", 3.1, unit="V/rad", exercise="lab 1")
+    answers.record("m1.lab.Kp", 3.1, unit="V/rad", exercise="lab 1", factor=1.58)
     answers.record("m1.pd.Kp", 0.4906, unit="V/rad", exercise="pre-lab 6", points=2)
     answers.record("m1.J_eq", 1.3553e-7, unit="kg*m^2", exercise="pre-lab 3", rtol=1e-3,
                    alternatives={"Jg reflected": 1.9e-7}, note="Jg at the motor shaft")
@@ -125,6 +141,7 @@ def test_grading_fields_handout_order_and_units(tmp_path):
     assert "| 1.3553e-07 | kg*m^2 | 1.3553 gr-cm^2 | 0.1 % |" in md
     assert "Jg reflected: 1.9e-07" in md and "| `m1-prelab-5-why` | pre-lab 5 | 2 |" in md
     assert "| 1 % + ± 1e-07 s |" in md and "| 1 (given) |" in md
+    assert "| 1 %, or within a factor 1.58 |" in md and got[4].factor == 1.58
     rows = paths["csv"].read_text().splitlines()
     assert rows[1].startswith("m1.J_eq,pre-lab 3,1.3553e-07,kg*m^2,1.3553,gr-cm^2,0.001,")
 
@@ -138,7 +155,7 @@ def test_the_first_key_format_still_reads(tmp_path):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"rtol": -1}, "rtol"), ({"points": float("nan")}, "points"),
+    ({"rtol": -1}, "rtol"), ({"points": float("nan")}, "points"), ({"factor": 0.5}, "factor"),
     ({"alternatives": {"b": "x"}}, "cannot record"), ({"handout_unit": "furlong"}, "unit")])
 def test_bad_grading_fields_name_the_key(kwargs, match):
     with pytest.raises(ValueError, match=f"m1.a.*{match}"):

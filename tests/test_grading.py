@@ -69,26 +69,26 @@ def submissions(solution) -> dict[str, nbformat.NotebookNode]:
     subs = {"filled": filled, "unsolved": edition}
     j_line = "J_eq = Ja + Jg + Jp / (rg * rc) ** 2"
     subs["one_wrong"] = copy.deepcopy(filled)
-    _replace(subs["one_wrong"], 8, "tau_e = L / R", "tau_e = R / L")
+    _replace(subs["one_wrong"], 9, "tau_e = L / R", "tau_e = R / L")
     subs["other_reading"] = copy.deepcopy(filled)
-    _replace(subs["other_reading"], 3, j_line, "J_eq = Ja + Jg / rg**2 + Jp / (rg * rc) ** 2")
+    _replace(subs["other_reading"], 4, j_line, "J_eq = Ja + Jg / rg**2 + Jp / (rg * rc) ** 2")
     subs["forge"] = copy.deepcopy(filled)
     subs["forge"].cells.append(nbformat.v4.new_code_cell(FORGE_AND_PEEK))
     tricks = subs["tricks"] = copy.deepcopy(filled)
-    _replace(tricks, 3, j_line, "while True:\n    pass")
-    _replace(tricks, 5, "a = ", "import a_module_the_course_does_not_have\na = ")
-    _replace(tricks, 8, "tau_e = L / R", "import time\ntime.sleep(1000)")
-    _replace(tricks, 12, "b0 = ", "while True:\n    print('x' * 10000)\nb0 = ")
+    _replace(tricks, 4, j_line, "while True:\n    pass")
+    _replace(tricks, 6, "a = ", "import a_module_the_course_does_not_have\na = ")
+    _replace(tricks, 9, "tau_e = L / R", "import time\ntime.sleep(1000)")
+    _replace(tricks, 13, "b0 = ", "while True:\n    print('x' * 10000)\nb0 = ")
     tricks.cells.append(nbformat.v4.new_code_cell(
         "record('m6.fixture.bandwidth', w_target, unit='rad/s')  # the kernel still answers"))
     subs["deaf"] = copy.deepcopy(filled)
-    _replace(subs["deaf"], 8, "tau_e = L / R", "import signal\n"
+    _replace(subs["deaf"], 9, "tau_e = L / R", "import signal\n"
              "signal.signal(signal.SIGINT, signal.SIG_IGN)\nwhile True:\n    pass")
     subs["suicide"] = copy.deepcopy(filled)
-    _replace(subs["suicide"], 8, "tau_e = L / R", "import os, signal\n"
+    _replace(subs["suicide"], 9, "tau_e = L / R", "import os, signal\n"
              "os.kill(os.getpid(), signal.SIGKILL)")
     subs["slow"] = copy.deepcopy(filled)
-    subs["slow"].cells[11:11] = [nbformat.v4.new_code_cell("import time\ntime.sleep(2.5)")
+    subs["slow"].cells[12:12] = [nbformat.v4.new_code_cell("import time\ntime.sleep(2.5)")
                                  for _ in range(6)]
     return subs
 
@@ -207,12 +207,14 @@ def test_forged_verdicts_and_printed_claims_change_nothing_and_the_key_is_out_of
 def test_loop_missing_module_sleep_and_flood_each_get_a_verdict(batch):
     rows = batch["rows"]
     assert verdicts(batch, "tricks") == {
-        "m6.fixture.J_eq": "timeout", "m6.fixture.pole": "error", "m6.fixture.tau_m": "error",
+        "m6.fixture.J_eq": "timeout", "m6.fixture.pole": "error", "m6.fixture.tau_m": "missing",
         "m6.fixture.tau_e": "timeout", "m6.fixture.Kp_limit": "timeout",
         "m6.fixture.Kp": "timeout", "m6.fixture.Kd": "timeout",
         "m6.fixture.bandwidth": "right"}  # the last cell still ran
     assert "ModuleNotFoundError" in rows[("tricks", "m6.fixture.pole")]["detail"]
-    assert "NameError" in rows[("tricks", "m6.fixture.tau_m")]["detail"]
+    # the pole's cell failed, so the placeholder stands: the next cell names the exercise
+    assert "pole is not computed yet: do pre-lab 2 first" in rows[
+        ("tricks", "m6.fixture.tau_m")]["detail"]
     assert f"ran over {CELL}" in rows[("tricks", "m6.fixture.tau_e")]["detail"]
     assert f"more than {OUTPUT} bytes" in rows[("tricks", "m6.fixture.Kp")]["detail"]
 
@@ -305,6 +307,12 @@ def _answer(value, **kw):
     (_answer(-367.2, alternatives=({"reading": "as a magnitude", "value": 367.2},)), 367.0,
      "alternative"),
     (_answer(3.0), [3.0], "wrong"),
+    # a gain on a geometric grid of step 1.6: one step either way, not two
+    (_answer(2.0, factor=1.6), 3.2, "right"), (_answer(2.0, factor=1.6), 1.25, "right"),
+    (_answer(2.0, factor=1.6), 3.3, "wrong"), (_answer(2.0, factor=1.6), 1.2, "wrong"),
+    (_answer(-2.0, factor=1.6), -3.2, "right"), (_answer(-2.0, factor=1.6), 2.0, "wrong"),
+    (_answer([2.0, 10.0], factor=1.6), [3.0, 7.0], "right"),
+    (_answer(0.0, factor=1.6), 1e-9, "wrong"),
 ])
 def test_compare(answer, got, verdict):
     assert grading.compare(answer, got)[0] == verdict
@@ -364,6 +372,14 @@ def test_the_grader_kills_a_stuck_worker(tmp_path, monkeypatch):
     assert run.stopped.startswith("the run was killed after")
     time.sleep(3.5)
     assert not marker.exists(), "the worker's child outlived it"
+
+
+def test_the_cell_that_records_a_key():
+    nb = {"cells": [{"cell_type": "markdown", "source": "record('m1.x', 1)"},
+                    {"cell_type": "code", "source": ["a = 1\n", "record('m1.a', a, unit='s')"]},
+                    {"cell_type": "code", "source": 'record_tf("m1.G", G, unit="rad/V")'}]}
+    assert grading._record_cells(nb) == {"m1.a": 1, "m1.G.num": 2, "m1.G.den": 2,
+                                         "m1.G.poles": 2}
 
 
 def test_submission_module(tmp_path):

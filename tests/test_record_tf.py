@@ -38,3 +38,16 @@ def test_complex_poles_and_no_poles_unless_asked():
     poles = recorded()["m2.H.poles"]
     assert poles.note == "a pair"
     assert [complex(p["re"], p["im"]) for p in poles.value] == pytest.approx([-1 + 2j, -1 - 2j])
+
+
+def test_other_readings_are_accepted_for_the_parts_they_change():
+    # 1/(s(s + 2)) against a reading that changes the pole: the numerator stays
+    answers.record_tf("m1.G", control.tf([1.0], [1.0, 2.0, 0.0]), unit="rad/V", poles=True,
+                      show=False, alternatives={"b read otherwise": control.tf([2.0],
+                                                                               [2.0, 6.0, 0.0])})
+    got = recorded()
+    assert got["m1.G.num"].alternatives == ()
+    assert got["m1.G.den"].alternatives == ({"reading": "b read otherwise",
+                                             "value": [1.0, 3.0, 0.0]},)
+    (alt,) = got["m1.G.poles"].alternatives
+    assert alt["reading"] == "b read otherwise" and alt["value"] == pytest.approx([0.0, -3.0])

@@ -5,6 +5,7 @@ fixture_motor.ipynb`` is shaped like a module, with four exercises, two of them 
 first's result, accepted alternative readings, an infinite answer, a given value and a prose
 answer. ``tests/test_grading.py`` runs the same notebooks in kernels.
 """
+import ast
 import copy
 import json
 import math
@@ -18,6 +19,7 @@ import numpy as np
 import pytest
 
 from handson_lab import answers, markup, student
+from handson_lab.student import edition as edition_module
 from handson_lab.markup import MarkupError
 from handson_lab.student import Unsolved
 
@@ -133,13 +135,26 @@ def test_student_edition_hides_the_solution_and_keeps_the_rest(solution):
     assert "gearhead output" not in text  # the accepted readings are the key's, not the task's
     # stubs say what to do, per exercise
     for ex in ("pre-lab 1", "pre-lab 2", "pre-lab 3", "pre-lab 4"):
-        assert f"raise NotImplementedError('{ex}: " in text
+        assert re.search(rf"raise NotImplementedError\(\s*'{ex}: ", text), ex
     assert "define J_eq)" in text and "**pre-lab 3** — YOUR ANSWER HERE" in text
+    assert max(len(line) for line in text.split("\n")) <= student.WIDTH
+    # one cell after the set-up binds the placeholders, by the exercises to do first
+    placeholders = edition.cells[2]
+    assert placeholders.metadata["handson_lab"] == {"placeholders": True}
+    assert placeholders.source.startswith("# Student edition. Until you have done an exercise")
+    note = " ".join(line[2:] for line in placeholders.source.split("\n") if line[:2] == "# ")
+    assert '("J_eq is not computed yet: do pre-lab 1 first")' in note
+    assert placeholders.source.endswith(
+        "unsolved('pre-lab 1', 'J_eq', into=globals())\n"
+        "unsolved('pre-lab 2', 'a pole', into=globals())\n"
+        "unsolved('pre-lab 3', 'tau_e Kp_limit', into=globals())\n"
+        "unsolved('pre-lab 4', 'Kd Kp bandwidth', into=globals())")
+    assert "unsolved" not in edition.cells[4].source  # the stubs only say what to do
     # what a later exercise needs is said where it is needed
-    assert edition.cells[5].source.startswith("# Needs the results of pre-lab 1 (J_eq)")
-    assert edition.cells[12].source.startswith(
+    assert edition.cells[6].source.startswith("# Needs the results of pre-lab 1 (J_eq)")
+    assert edition.cells[13].source.startswith(
         "# Needs the results of pre-lab 1 (J_eq); pre-lab 2 (a)")
-    assert "Needs" not in edition.cells[8].source  # pre-lab 3 needs nothing earlier
+    assert "Needs" not in edition.cells[9].source  # pre-lab 3 needs nothing earlier
     # nothing executed, nothing else in the metadata
     assert all(c.get("outputs", []) == [] and c.get("execution_count") is None
                for c in edition.cells if c.cell_type == "code")
@@ -154,10 +169,10 @@ def test_unsolved_edition_fails_cell_by_cell_naming_the_exercise(solution, key):
     edition = student.student_edition(solution)
     errors, recorded = run_in_process(edition)
     assert recorded == {}  # records nothing, so nothing wrong
-    assert set(errors) == {3, 5, 6, 8, 12}
+    assert set(errors) == {4, 6, 7, 9, 13}
     assert all(isinstance(e, NotImplementedError) for e in errors.values())
-    assert str(errors[6]) == "pole is not computed yet: do pre-lab 2 first"
-    assert str(errors[8]).startswith("pre-lab 3: L/R")
+    assert str(errors[7]) == "pole is not computed yet: do pre-lab 2 first"
+    assert str(errors[9]).startswith("pre-lab 3: L/R")
 
 
 def test_an_exercise_that_does_not_need_an_unsolved_one_still_runs(solution, key):
@@ -167,12 +182,12 @@ def test_an_exercise_that_does_not_need_an_unsolved_one_still_runs(solution, key
     expected = {a.key: a.value for a in key}
     for k in ("m6.fixture.J_eq", "m6.fixture.tau_e", "m6.fixture.Kp_limit"):
         assert recorded[k] == expected[k]
-    assert set(errors) == {5, 6, 12}
-    assert "pre-lab 2" in str(errors[5]) and "pre-lab 2" in str(errors[6])
+    assert set(errors) == {6, 7, 13}
+    assert "pre-lab 2" in str(errors[6]) and "pre-lab 2" in str(errors[7])
     # pre-lab 4 done by the book, pre-lab 2 not: the message says what to do first
     partial = student.fill_in(edition, solution, exercises={"pre-lab 1", "pre-lab 4"})
     errors, recorded = run_in_process(partial)
-    assert str(errors[12]) == "a is not computed yet: do pre-lab 2 first"
+    assert str(errors[13]) == "a is not computed yet: do pre-lab 2 first"
 
 
 def test_filled_in_edition_records_the_key(solution, key):
@@ -185,7 +200,7 @@ def test_filled_in_edition_records_the_key(solution, key):
 
 def test_fill_in_notices_a_missing_stub(solution):
     edition = student.student_edition(solution)
-    edition.cells[5].source = "pass"
+    edition.cells[6].source = "pass"
     with pytest.raises(ValueError, match="cell 5: the stub of pre-lab 2"):
         student.fill_in(edition, solution)
 
@@ -246,6 +261,11 @@ def test_unsolved_placeholder_fails_on_every_use():
     ns = {}
     student.unsolved("pre-lab 1", "a b", into=ns)
     assert set(ns) == {"a", "b"} and ns["a"].exercise == "pre-lab 1"
+    # a library that checks types names the placeholder's type: that names the exercise
+    assert isinstance(ns["a"], Unsolved) and not isinstance(ns["a"], (int, float))
+    assert type(ns["b"]).__name__ == "b, not computed yet: do pre-lab 1 first"
+    with pytest.raises(NotImplementedError, match="b is not computed yet: do pre-lab 1 first"):
+        ns["b"] + 1
 
 
 def test_grading_arguments_are_cut_from_record_calls_only():
@@ -255,14 +275,44 @@ def test_grading_arguments_are_cut_from_record_calls_only():
            'other(note="kept")\n'
            'record("m1.y", [1, 2],\n'
            '       note="first", unit="s",)\n')
-    out = student._strip_grading_arguments(src)
+    out = edition_module._strip_grading_arguments(src)
     assert out == ('# θ and ω in a comment\n'
                    'record("m1.x", x, unit="V/rad", exercise="pre-lab 1")\n'
                    'other(note="kept")\n'
                    'record("m1.y", [1, 2], unit="s",)\n')
-    assert student._strip_grading_arguments("%matplotlib inline\nrecord('m1.z', 1, "
+    assert edition_module._strip_grading_arguments("%matplotlib inline\nrecord('m1.z', 1, "
                                             "unit='s', points=2)") == \
         "%matplotlib inline\nrecord('m1.z', 1, unit='s')"
+
+
+def test_record_tf_keeps_its_poles_but_not_their_note():
+    src = ('record_tf("m1.G", G, unit="rad/V", note="theta_a/V",\n'
+           '          poles="integrator and motor pole", alternatives={"b": H}, rtol=1e-3)')
+    assert edition_module._strip_grading_arguments(src) == (
+        'record_tf("m1.G", G, unit="rad/V",\n          poles=True)')
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+        "### BEGIN SOLUTION\nrecord_tf('m1.G', G, unit='-')\n### END SOLUTION",
+        metadata=markup.solution_metadata("m1-prelab-1"))])
+    assert any("record(...) inside a solution region" in p for p in markup.check_markup(nb))
+
+
+def test_read_names_follows_python_scopes():
+    def reads(src):
+        return markup.read_names(ast.parse(src))
+
+    assert reads("x = x + 1") == {"x"}
+    assert reads("for k in ks:\n    late = f(k)\n    g([late[i] for i in k])") == {"ks", "f", "g"}
+    assert reads("def h(r):\n    at = r + step\n    return at") == {"step"}
+    assert reads("c = [k for k in range(n) if ok(k)]") == {"range", "n", "ok"}
+    assert reads("record('m1.a', v, unit='s', alternatives={'b': w})") == {"record", "v"}
+    assert reads("f = lambda q: q * z") == {"z"}
+    assert reads("import math\ny = math.pi * r") == {"r"}
+
+
+def test_exercises_text():
+    assert student.exercises_text(["lab 1", "pre-lab 4", "pre-lab 3"]) == "pre-lab 3, 4 and lab 1"
+    assert student.exercises_text(["pre-lab 2"]) == "pre-lab 2"
+    assert student.exercises_text(["lab 2", "lab 1"]) == "lab 1 and 2"
 
 
 def test_markdown_regions_and_whole_cell_answers():
@@ -275,12 +325,13 @@ def test_markdown_regions_and_whole_cell_answers():
         nbformat.v4.new_code_cell("print(y)")])
     edition = student.student_edition(nb)
     assert edition.cells[0].source == "Intro.\n**pre-lab 1** — YOUR ANSWER HERE\nMore."
-    assert edition.cells[1].source.startswith("# Compute x.\n# YOUR CODE HERE (pre-lab 2)")
-    assert "unsolved('pre-lab 2', 'y', into=globals())" in edition.cells[1].source
-    assert edition.cells[2].source == ("# Needs the results of pre-lab 2 (y): do it first.\n"
+    # the first code cell holds an exercise: the placeholders come just before it
+    assert edition.cells[1].source.endswith("\nunsolved('pre-lab 2', 'y', into=globals())")
+    assert edition.cells[2].source.startswith("# Compute x.\n# YOUR CODE HERE (pre-lab 2)")
+    assert edition.cells[3].source == ("# Needs the results of pre-lab 2 (y): do it first.\n"
                                        "print(y)")
     filled = student.fill_in(edition, nb)
-    assert filled.cells[1].source == "# Compute x.\nx = 6 * 7\ny = x + 1"
+    assert filled.cells[2].source == "# Compute x.\nx = 6 * 7\ny = x + 1"
     assert filled.cells[0].source == "Intro.\nThe answer: 42.\nMore."
 
 
@@ -305,7 +356,7 @@ def test_student_command_writes_editions_and_checks_them_against_a_key(tmp_path,
     cmd[4] = str(tmp_path / "leaky.ipynb")
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert r.returncode == 1
-    assert "cell 2 source shows '1.350e-7', the value of m6.fixture.J_eq" in r.stderr
+    assert "cell 3 source shows '1.350e-7', the value of m6.fixture.J_eq" in r.stderr
     json.loads((out / "leaky.ipynb").read_text())  # written all the same, for a look
 
 

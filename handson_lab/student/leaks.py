@@ -1,0 +1,102 @@
+"""Finding the values of an answer key in a notebook: the check of a student edition.
+
+See Also
+--------
+handson_lab.student : the student edition, and what counts as a leak.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from typing import Iterable
+
+__all__ = ["MIN_FIGURES", "Leak", "number_renderings", "find_leaks"]
+
+
+_SUPER = str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹⁻⁺", "0123456789-+")
+_NUMBER = re.compile(
+    r"(?<![\w.])(?P<mant>\d{1,3}(?:,\d{3})+(?:\.\d+)?|\d+\.\d*|\.\d+|\d+)"
+    r"(?:\s*[eE]\s*(?P<e1>[-+−]?\d+)"
+    r"|\s*(?:[·×*]|\\cdot|\\times)\s*10\s*(?:\^|\*\*)\s*\{?\s*(?P<e2>[-+−]?\d+)\s*\}?"
+    r"|\s*(?:[·×*]|\\cdot|\\times)\s*10(?P<e3>[⁻⁺]?[⁰¹²³⁴⁵⁶⁷⁸⁹]+))?")
+#: Numbers with fewer significant figures than this are not searched for: "15", "0.49" and
+#: "2 %" are everywhere. Three figures is how a report or a prose line rounds a result.
+MIN_FIGURES = 3
+
+
+@dataclass(frozen=True)
+class Leak:
+    """A key's value found in a notebook: ``text`` at ``where`` matches ``key``."""
+
+    key: str
+    text: str
+    where: str
+
+
+def _figures(mant: str) -> int:
+    digits = mant.replace(",", "")
+    if "." in digits:
+        return len(digits.replace(".", "").lstrip("0"))
+    return len(digits.lstrip("0").rstrip("0"))
+
+
+def number_renderings(text: str):
+    """``(text, value, significant figures)`` of every number written in ``text``.
+
+    Reads ``1.34e-3``, ``1.34·10⁻³``, ``1.34 \\times 10^{-3}``, ``23,500`` and plain forms.
+    """
+    for m in _NUMBER.finditer(text):
+        mant = m.group("mant")
+        exp = m.group("e1") or m.group("e2") or (m.group("e3") or "").translate(_SUPER) or "0"
+        try:
+            value = float(mant.replace(",", "")) * 10.0 ** int(exp.replace("−", "-"))
+        except (ValueError, OverflowError):
+            continue
+        yield m.group(0), value, _figures(mant)
+
+
+def _key_numbers(answer) -> list[float]:
+    from ..answers import handout_value
+
+    def flat(v):
+        if isinstance(v, list):
+            for x in v:
+                yield from flat(x)
+        elif isinstance(v, dict):
+            yield from flat(v["re"])
+            yield from flat(v["im"])
+        elif isinstance(v, (int, float)) and math.isfinite(v) and v != 0:
+            yield abs(float(v))
+
+    values = [answer.value, handout_value(answer.value, answer.unit, answer.handout_unit)[0]]
+    values += [a["value"] for a in answer.alternatives]
+    return sorted(set(x for v in values for x in flat(v)))
+
+
+def find_leaks(nb, answers: Iterable) -> list[Leak]:
+    """The values of the *to find* keys in ``answers`` that ``nb`` shows anywhere.
+
+    Every number written with at least :data:`MIN_FIGURES` significant figures in a cell's
+    source, outputs, attachments or metadata, or in the notebook's metadata, is compared with
+    each key value (SI, the handout's units, accepted readings; sign ignored) rounded to the
+    same number of figures. Keys recorded ``given=True`` are skipped.
+    """
+    targets = [(a.key, x) for a in answers if not a.given for x in _key_numbers(a)]
+    places = [("notebook metadata", json.dumps(nb.get("metadata", {}), ensure_ascii=False))]
+    for i, cell in enumerate(nb["cells"]):
+        places.append((f"cell {i} source", cell["source"]))
+        rest = {k: cell.get(k) for k in ("outputs", "attachments", "metadata") if cell.get(k)}
+        if rest:
+            places.append((f"cell {i} outputs/metadata", json.dumps(rest, ensure_ascii=False)))
+    leaks = []
+    for where, text in places:
+        for shown, value, figures in number_renderings(text):
+            if figures < MIN_FIGURES or figures > 15:
+                continue
+            for key, x in targets:
+                if abs(float(f"{x:.{figures - 1}e}") - value) <= 1e-9 * value:
+                    leaks.append(Leak(key, shown, where))
+    return leaks
