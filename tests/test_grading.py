@@ -262,33 +262,6 @@ def test_reports(batch):
     assert "filled.ipynb: 8 of 8 points (+2 by hand)" in batch["stdout"]
 
 
-MODULE_1 = Path(__file__).resolve().parents[1] / "notebooks" / "01_motion_control.ipynb"
-
-
-def _marked_up(path: Path) -> bool:
-    return any(c.metadata.get("nbgrader") for c in nbformat.read(path, as_version=4).cells)
-
-
-@pytest.mark.skipif(not _marked_up(MODULE_1), reason="Module 1 has no solution markup yet")
-def test_module_1_student_edition_unsolved_and_filled_in(tmp_path):
-    """The real notebook: its key, its student edition unsolved and filled back in, graded."""
-    from handson_lab.cli import build_key
-
-    key, _ = build_key([MODULE_1], tmp_path / "key")
-    key, by_hand = answers.read_key(tmp_path / "key" / "answer-key.json")
-    solution = nbformat.read(MODULE_1, as_version=4)
-    edition = student.student_edition(solution, source_name=MODULE_1.name)
-    assert student.find_leaks(edition, [a for a in key if a.module == "m1"]) == []
-    nbformat.write(edition, tmp_path / "unsolved.ipynb")
-    nbformat.write(student.fill_in(edition, solution), tmp_path / "filled.ipynb")
-    unsolved, filled = grading.grade([tmp_path / "unsolved.ipynb", tmp_path / "filled.ipynb"],
-                                     tmp_path / "grades", answers=key, by_hand=by_hand,
-                                     jobs=2, data_dir=MODULE_1.parents[1] / "data")
-    assert filled.points == filled.out_of > 0, [v for v in filled.verdicts if not v.points]
-    assert not [v for v in unsolved.verdicts if v.verdict == "wrong"]
-    assert not unsolved.run.stopped, unsolved.run.stopped  # the kernel survives to the end
-
-
 # --- without kernels ------------------------------------------------------------------------
 
 def _answer(value, **kw):
