@@ -22,11 +22,13 @@ unmarked cell)::
 
 A cell may hold several regions; regions do not nest, and each holds whole statements. The
 comment lines directly above ``### BEGIN SOLUTION`` state the task: they stay visible, and the
-stub quotes their first line. A solution cell without a region is an answer as a whole (below
-its leading comment lines), as in nbgrader. What stays *outside* the regions, visible to the
-student: the handout's question, the set-up and parameters, plotting and checking helpers, and
-every ``record(...)`` line (a ``record`` inside a region is a markup error: the student's values
-must reach the grader).
+stub quotes their first sentence. A solution cell without a region is an answer as a whole
+(below its leading comment lines), as in nbgrader. What stays *outside* the regions, visible to
+the student: the handout's question, the set-up and parameters, plotting and checking helpers,
+the experiments of the lab parts, and every ``record(...)`` and ``record_tf(...)`` line (one
+inside a region is a markup error: the student's values must reach the grader). A check or a
+sentence that would type an answer (a formula, "stable for every gain") goes into a region or
+an answer cell; so does the code that computes the other readings the key accepts.
 
 **Prose.** A Markdown answer is a cell of its own with
 :func:`~handson_lab.markup.answer_metadata` (nbgrader's manually graded answer:
@@ -37,7 +39,10 @@ away (a number, "yes, it goes unstable") belongs in such a cell.
 **Values.** The key is made by running the solution (``record(...)``, :mod:`handson_lab.answers`).
 Where the handout can be read two ways, the region computes the other reading too and the record
 line names it: ``alternatives={"Jg at the gearhead output": J_b}``, and so on for every key the
-reading changes downstream (a reading propagates). A key recorded with ``given=True`` is a
+reading changes downstream (a reading propagates); ``record_tf(..., alternatives={reading:
+G_b})`` gives each of a transfer function's parts the readings that change it. Tolerances
+(``rtol``, ``atol``, ``factor`` for a gain found on a geometric grid) are recorded there too.
+A key recorded with ``given=True`` is a
 number the student is given (a target such as 15 rad/s, a parameter): it may appear in the
 student edition. Every other key is *to find*: :func:`find_leaks` looks for its value (in SI, in
 the handout's units, and its accepted readings; sign ignored) among the numbers the edition
@@ -66,10 +71,14 @@ The student edition
   pre-lab 3 (G_full): do it first.`` The placeholder cell carries the cell metadata
   ``"handson_lab": {"placeholders": true}``; :func:`fill_in` skips it.
 * Each Markdown answer becomes ``**pre-lab 5** — YOUR ANSWER HERE``.
-* ``record(...)`` calls lose their instructor-only arguments
-  (:data:`handson_lab.answers.GRADING_ARGUMENTS`: notes, accepted readings, tolerances).
+* ``record(...)`` and ``record_tf(...)`` calls lose their instructor-only arguments
+  (:data:`handson_lab.answers.GRADING_ARGUMENTS`: notes, accepted readings, tolerances);
+  ``record_tf``'s note on its poles becomes ``poles=True``.
 * Outputs, execution counts and notebook metadata other than the kernel's are dropped; the
   notebook metadata says ``"handson_lab": {"edition": "student", "module": "m1", ...}``.
+
+The package: ``placeholders`` (:class:`Unsolved`), ``plan`` (what each exercise's results feed,
+cell by cell), ``edition`` (the edition and :func:`fill_in`), ``leaks`` (:func:`find_leaks`).
 
 See Also
 --------
