@@ -127,13 +127,19 @@ def _check_paths(parser, paths: list[Path]) -> None:
             parser.error(f"no such notebook: {p}")
 
 
-def _key_command(parser, args) -> int:
-    from .markup import MarkupError
-
+def _notebooks(parser, args) -> list[Path]:
+    """The notebooks named on the command line, or ./notebooks' own; each must exist."""
     notebooks = args.notebooks or default_notebooks()
     if not notebooks:
         parser.error("no notebooks given and none found in ./notebooks")
     _check_paths(parser, notebooks)
+    return notebooks
+
+
+def _key_command(parser, args) -> int:
+    from .markup import MarkupError
+
+    notebooks = _notebooks(parser, args)
     try:
         recs, stderr = build_key([nb.resolve() for nb in notebooks], args.out,
                                  timeout=args.timeout)
@@ -155,10 +161,7 @@ def _student_command(parser, args) -> int:
     from .markup import MarkupError
     from .student import find_leaks, write_student_editions
 
-    notebooks = args.notebooks or default_notebooks()
-    if not notebooks:
-        parser.error("no notebooks given and none found in ./notebooks")
-    _check_paths(parser, notebooks)
+    notebooks = _notebooks(parser, args)
     try:
         written = write_student_editions(notebooks, args.out)
     except MarkupError as exc:

@@ -10,12 +10,7 @@ import pytest
 from handson_lab import answers
 
 
-@pytest.fixture(autouse=True)
-def fresh(monkeypatch):
-    monkeypatch.delenv(answers.ANSWERS_ENV, raising=False)
-    answers.clear()
-    yield
-    answers.clear()
+pytestmark = pytest.mark.usefixtures("fresh_answers")
 
 
 def test_record_encodes_inf_complex_and_lists(tmp_path, capsys):

@@ -26,12 +26,7 @@ from handson_lab.student import Unsolved
 FIXTURE = Path(__file__).parent / "fixtures" / "fixture_motor.ipynb"
 
 
-@pytest.fixture(autouse=True)
-def fresh(monkeypatch):
-    monkeypatch.delenv(answers.ANSWERS_ENV, raising=False)
-    answers.clear()
-    yield
-    answers.clear()
+pytestmark = pytest.mark.usefixtures("fresh_answers")
 
 
 @pytest.fixture
