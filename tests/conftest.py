@@ -1,3 +1,5 @@
+import fcntl
+import json
 import os
 
 import matplotlib
@@ -16,3 +18,26 @@ def fresh_answers(monkeypatch):
     answers.clear()
     yield
     answers.clear()
+
+
+@pytest.fixture(scope="session")
+def run_once(tmp_path_factory):
+    """``run_once(name, make)``: ``make(folder)`` runs once for the whole test run, whichever
+    xdist worker asks first (the others wait on a lock); every caller gets ``(folder, result)``,
+    ``result`` being ``make``'s JSON-ready return value. For costly set-ups such as executing
+    every notebook."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+
+    def run(name, make):
+        folder = root / name
+        with open(root / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            done = root / f"{name}.json"
+            if not done.exists():
+                folder.mkdir(exist_ok=True)
+                done.write_text(json.dumps(make(folder)))
+        return folder, json.loads(done.read_text())
+
+    return run

@@ -8,9 +8,7 @@ names its exercise, and filled back in it is the solution as a student would hav
 editions also run in kernels through the grader: unsolved, filled in, and partly filled in.
 """
 import csv
-import fcntl
 import json
-import os
 import re
 import subprocess
 import sys
@@ -29,23 +27,15 @@ MODULE_1 = ROOT / "notebooks" / "01_motion_control.ipynb"
 
 
 @pytest.fixture(scope="module")
-def course(tmp_path_factory):
+def course(run_once):
     """The key command's run over every notebook (once for all xdist workers)."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent
-    out = root / "course-key"
-    with open(root / "course-key.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        done = out / "run.json"
-        if not done.exists():
-            r = subprocess.run([sys.executable, "-m", "handson_lab.cli", "key",
-                                *map(str, NOTEBOOKS), "--out", str(out)],
-                               capture_output=True, text=True, timeout=900)
-            out.mkdir(exist_ok=True)
-            done.write_text(json.dumps({"returncode": r.returncode, "stdout": r.stdout,
-                                        "stderr": r.stderr}))
-    info = json.loads(done.read_text())
+    def make_key(out):
+        r = subprocess.run([sys.executable, "-m", "handson_lab.cli", "key",
+                            *map(str, NOTEBOOKS), "--out", str(out)],
+                           capture_output=True, text=True, timeout=900)
+        return {"returncode": r.returncode, "stdout": r.stdout, "stderr": r.stderr}
+
+    out, info = run_once("course-key", make_key)
     assert info["returncode"] == 0, info["stdout"] + info["stderr"]
     info["path"] = out / "answer-key.json"
     info["key"], info["by_hand"] = read_key(info["path"])

@@ -6,7 +6,6 @@ its ``grades.csv`` and feedback. Under pytest-xdist the batch runs once for all 
 """
 import copy
 import csv
-import fcntl
 import json
 import math
 import os
@@ -122,19 +121,9 @@ def _run_batch(work: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def batch(tmp_path_factory):
+def batch(run_once):
     """The graded batch (run once, shared by the xdist workers through a lock)."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent
-    work = root / "grading-batch"
-    with open(root / "grading-batch.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        done = work / "done.json"
-        if not done.exists():
-            work.mkdir(exist_ok=True)
-            done.write_text(json.dumps(_run_batch(work)))
-    info = json.loads(done.read_text())
+    work, info = run_once("grading-batch", _run_batch)
     assert info["returncode"] == 0, info["stdout"] + info["stderr"]
     with open(work / "grades" / "grades.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
