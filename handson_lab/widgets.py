@@ -27,7 +27,6 @@ draws its default state once as an ordinary output and returns; nothing waits fo
 
 from __future__ import annotations
 
-import gc
 import io
 import math
 import os
@@ -358,23 +357,7 @@ class GainPanel:
             for png in self.pngs:
                 display(Image(png))
         else:
-            _freeze_heap()
             display(self.widget)
-
-
-def _freeze_heap() -> None:
-    """Move what the kernel holds now out of the garbage collector's sight.
-
-    By the time a panel shows, a notebook's kernel holds a large heap (SymPy expressions, robot
-    traces, figures). A redraw allocates enough to trigger the collector, and a full collection
-    over that heap roughly doubles a redraw in the browser (154 ms against 68 ms measured with
-    the collector off, Module 1 pre-lab panel). Frozen objects are never scanned again; the
-    collector still frees the redraws' own garbage. What is frozen stays allocated until the
-    kernel restarts, as a notebook's globals do anyway. Each panel freezes what the cells
-    before it have added.
-    """
-    gc.collect()
-    gc.freeze()
 
 
 def gain_panel(gains: Mapping[str, Gain | tuple], draw: Callable, **kwargs) -> GainPanel:
