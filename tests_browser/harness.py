@@ -829,6 +829,24 @@ def _check_figures(session: NotebookSession, cells: list[dict],
     return probs
 
 
+def _move_slider(session, cell_index, k, label, where, probs, moved_how, changed_how, act):
+    """Move slider ``k`` with ``act()``; a problem if it did not move or the image did not
+    change. Returns the slider's states before and after, or None after a problem."""
+    before, state0 = session.digests(cell_index), session.slider_state(cell_index, k)
+    act()
+    after = session.wait_image_change(cell_index, before)
+    session.settle(cell_index)
+    state1 = session.slider_state(cell_index, k)
+    if state1["now"] == state0["now"]:
+        probs.append(Problem("sliders", where, f"slider {label!r} did not move {moved_how}"))
+    elif after is None:
+        probs.append(Problem("sliders", where, f"slider {label!r}: the image did not change "
+                             f"{changed_how} (value {state0['now']:.4g} -> {state1['now']:.4g})"))
+    else:
+        return state0, state1
+    return None
+
+
 def _check_panel(session: NotebookSession, cell_index: int, cells: list[dict],
                  out: Path, stem: str, n: int) -> tuple[PanelInfo, list[Problem]]:
     """Move every slider by keyboard and by drag; each move must change the image."""
@@ -843,19 +861,12 @@ def _check_panel(session: NotebookSession, cell_index: int, cells: list[dict],
         s = SliderInfo(label=label)
         info.sliders.append(s)
         # Keyboard: one arrow press.
-        before, state0 = session.digests(cell_index), session.slider_state(cell_index, k)
-        session.press(cell_index, k, session.key_direction(cell_index, k))
-        after = session.wait_image_change(cell_index, before)
-        session.settle(cell_index)
-        state1 = session.slider_state(cell_index, k)
-        if state1["now"] == state0["now"]:
-            probs.append(Problem("sliders", where, f"slider {label!r} did not move on an "
-                                 "arrow key press"))
-        elif after is None:
-            probs.append(Problem("sliders", where, f"slider {label!r}: the image did not change "
-                                 "after a key press "
-                                 f"(value {state0['now']:.4g} -> {state1['now']:.4g})"))
-        else:
+        moved = _move_slider(session, cell_index, k, label, where, probs, "on an arrow key press",
+                             "after a key press",
+                             lambda: session.press(cell_index, k,
+                                                   session.key_direction(cell_index, k)))
+        if moved is not None:
+            state0, state1 = moved
             step = abs(state1["now"] - state0["now"])
             s.presses_to_cross = (state1["max"] - state1["min"]) / step
             if s.presses_to_cross > MAX_KEY_PRESSES + 1e-9:
@@ -863,18 +874,8 @@ def _check_panel(session: NotebookSession, cell_index: int, cells: list[dict],
                                      f"{s.presses_to_cross:.0f} arrow presses to cross its "
                                      f"range (at most {MAX_KEY_PRESSES})"))
         # Mouse: a drag of the handle.
-        before, state0 = session.digests(cell_index), session.slider_state(cell_index, k)
-        session.drag(cell_index, k)
-        after = session.wait_image_change(cell_index, before)
-        session.settle(cell_index)
-        state1 = session.slider_state(cell_index, k)
-        if state1["now"] == state0["now"]:
-            probs.append(Problem("sliders", where, f"slider {label!r} did not move when its "
-                                 "handle was dragged"))
-        elif after is None:
-            probs.append(Problem("sliders", where, f"slider {label!r}: the image did not change "
-                                 "after a drag "
-                                 f"(value {state0['now']:.4g} -> {state1['now']:.4g})"))
+        _move_slider(session, cell_index, k, label, where, probs, "when its handle was dragged",
+                     "after a drag", lambda: session.drag(cell_index, k))
     session.screenshot(out / f"{stem}-panel{n}-moved.png", root)
     return info, probs
 
