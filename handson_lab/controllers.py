@@ -14,6 +14,10 @@ piece               law (per sample k)                    units of the gains
 :class:`Impedance`   F_ref = (k*(r - th) - b*w) / Lh      k: N*m/rad, b: N*m*s/rad (handle)
 :class:`Cascade`     outer -> ... -> inner                each stage's output is the next one's
                                                           reference
+:class:`MassSpring`  F_ref = -(k*(x - x_b) - b*v_b),       m, k, b as in Module 5's model (N,
+                     m*a_b = k*(x - x_b) - b*v_b           rad of the pulley)
+:class:`OneSidedWall` F_ref = (x <= r)*(k*(r - x) - b*v)   k: N/rad, b: N*s/rad (pulley);
+                     into a force-to-volts cascade         a callable, not fused
 =================== ==================================== =====================================
 
 The integrators are forward Euler (``I[k+1] = I[k] + ts*e[k]``), Simulink's default for a
@@ -43,7 +47,8 @@ import numpy as np
 from .device import DEVICE
 from .robot.signals import MEASUREMENTS
 
-__all__ = ["LTI", "PD", "PI", "Impedance", "Cascade", "Stage", "lab_velocity_pi",
+__all__ = ["LTI", "PD", "PI", "Impedance", "Cascade", "Stage", "MassSpring", "OneSidedWall",
+           "lab_velocity_pi",
            "lab_force_cascade", "LAB_VELOCITY_GAINS", "LAB_FORCE_GAINS"]
 
 _NM = len(MEASUREMENTS)
@@ -314,6 +319,82 @@ def _series(s1: LTI, s2: LTI) -> LTI:
     Dr = bc(s2.Dr @ s1.Dr).copy()
     Dm = bc(s2.Dr @ s1.Dm + s2.Dm).copy()
     return LTI(A, Br, Bm, C, Dr, Dm)
+
+
+@dataclass(frozen=True, eq=False)
+class MassSpring(Stage):
+    """A virtual mass behind a virtual spring (Module 5's mass-spring model, as built).
+
+    A block of mass ``mass`` is tied to the pulley angle ``x`` by a spring ``stiffness`` and
+    slowed by a friction ``friction`` on the block: ``m*a_b = k*(x - x_b) - b*v_b``; the force
+    reference is ``F_ref = -(k*(x - x_b) - b*v_b)`` (the model's expression as written, in N
+    and rad of the pulley; original-lab.md). The block's states are integrated by forward
+    Euler, Simulink's discrete default. The reference ``r`` is ignored.
+    """
+
+    mass: object = 1.5
+    stiffness: object = 20.0
+    friction: object = 0.2
+    position: str = "pulley_angle"
+
+    def __post_init__(self):
+        _measurement(self.position, "position")
+        m = _gain(self.mass, "mass")
+        if np.any(m <= 0):
+            raise ValueError(f"mass must be positive, got {self.mass!r}")
+        _batch(m, _gain(self.stiffness, "stiffness"), _gain(self.friction, "friction"),
+               names=("mass", "stiffness", "friction"))
+
+    def lti(self, ts: float) -> LTI:
+        m, k, c = (_gain(self.mass, "mass"), _gain(self.stiffness, "stiffness"),
+                   _gain(self.friction, "friction"))
+        b = _batch(m, k, c, names=("mass", "stiffness", "friction"))
+        j = _MI[self.position]
+        out = _empty(b, 2)                     # states: x_b, v_b
+        out["A"][:, 0, 0] = 1.0
+        out["A"][:, 0, 1] = ts
+        out["A"][:, 1, 0] = -ts * k / m
+        out["A"][:, 1, 1] = 1.0 - ts * c / m
+        out["Bm"][:, 1, j] = ts * k / m
+        out["C"][:, 0, 0] = k                  # F_ref = -k*x + k*x_b + c*v_b
+        out["C"][:, 0, 1] = c
+        out["Dm"][:, 0, j] = -k
+        return LTI(**out)
+
+
+class OneSidedWall:
+    """Module 5's virtual wall as built: a one-sided spring and damper into a force cascade.
+
+    ``F_ref = (x <= r) * (stiffness*(r - x) - damping*v)`` in N, with ``x`` the pulley angle
+    (rad) and ``v`` its measured speed; ``inner`` (a :class:`Cascade` from force to volts) then
+    tracks ``F_ref``. The wall is not linear, so this controller runs step by step (a callable
+    for :func:`~handson_lab.robot.simulate`), several times slower than a fused one. Gains
+    may be arrays (one trial each).
+    """
+
+    def __init__(self, stiffness=50.0, damping=0.0, inner: Stage | None = None):
+        k, c = _gain(stiffness, "stiffness"), _gain(damping, "damping")
+        if np.any(k < 0) or np.any(c < 0):
+            raise ValueError("a wall's stiffness and damping must be >= 0")
+        _batch(k, c, names=("stiffness", "damping"))
+        if inner is None or not hasattr(inner, "lti"):
+            raise ValueError("inner must be a controller piece from force to volts, "
+                             "e.g. Cascade(PI(5, 0, 'force'), PI(15, 20, 'pulley_velocity'))")
+        self.stiffness, self.damping, self.inner = k, c, inner
+
+    def __repr__(self):
+        return f"OneSidedWall({self.stiffness}, {self.damping}, {self.inner!r})"
+
+    def reset(self, n: int, ts: float) -> None:
+        """Prepare ``n`` trials at sample time ``ts``."""
+        self.inner.reset(n, ts)
+
+    def __call__(self, t: float, meas, ref) -> np.ndarray:
+        """One sample: volts for measurements ``meas`` and wall position ``ref`` (rad)."""
+        x, v = meas.pulley_angle, meas.pulley_velocity
+        pen = np.asarray(ref, dtype=float) - x
+        f_ref = np.where(pen >= 0.0, self.stiffness * pen - self.damping * v, 0.0)
+        return self.inner(t, meas, f_ref)
 
 
 # ---------------------------------------------------------------------------------------------

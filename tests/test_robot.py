@@ -96,6 +96,7 @@ def _reference_run(robot, ctrl, ref_value, K):
         m.torque = p.kf * m.deflection
         m.force = m.torque / p.Lh
         m.handle_angle, m.handle_velocity = m.theta_a / N - m.deflection, m.omega_a / N
+        m.pulley_angle, m.pulley_velocity = m.theta_a / N, m.omega_a / N
         u = float(np.clip(ctrl(k * ts, m, ref_value)[0], -p.v_max, p.v_max))
         vf_next = fa * vf + fb * (x[ia] - th_prev) / ts
         th_prev = x[ia]

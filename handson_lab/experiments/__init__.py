@@ -17,7 +17,7 @@ from .._lazy import lazy_exports
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "step": ("StepResult", "step_test", "GainSearch", "gain_search", "pd_chatter_gain",
              "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION"),
-    "sweep": ("sine_sweep", "sweep_reference"),
+    "sweep": ("sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATION_TIME"),
     "force": ("ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_RATIO",
               "LAB_CHATTER_GAINS", "LAB_CHATTER_DURATION", "staggered_set_points",
               "lab_force_chatter_gain", "force_loop_critical_gain", "noise_chatter_gain",

@@ -27,10 +27,11 @@ import numpy as np
 
 from .._args import finite_array, positive
 from ..measure.sweep import LAB_FREQUENCIES, SweepResult
+from ..robot.chain import TELEMETRY_PERIOD, telemetry
 from ..robot.engine import simulate
 from ..robot.virtual import Robot
 
-__all__ = ["sine_sweep", "sweep_reference"]
+__all__ = ["sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATION_TIME"]
 
 
 def sweep_reference(t_local: np.ndarray, frequencies: np.ndarray, amplitude: float,
@@ -140,4 +141,106 @@ def sine_sweep(robot: Robot, controller, amplitude: float, bias: float = 0.0, *,
         t_all, y_all, amplitude, bias, frequencies=freqs, trial_time=trial_time,
         samples_per_trial=spt, fit_start=fit_start, fit_stop=fit_stop, with_offset=with_offset,
         signal=signal, source="virtual robot", diverged_at=np.asarray(diverged_at, dtype=float),
+        saturated_fraction=np.asarray(sat, dtype=float))
+
+
+#: s: the original Module 6 model's calibration period before the sweep begins (t' = clock - 0.1;
+#: original-lab.md, "Module 6 protocol").
+CALIBRATION_TIME = 0.1
+
+
+def force_bandwidth_sweep(amplitude: float, *, robot: Robot | None = None,
+                          bias: float | None = None, frequencies: Sequence[float] = LAB_FREQUENCIES,
+                          controller=None, seed: int | None = 0, mode: str = "batch",
+                          trial_time: float = 4.0) -> SweepResult:
+    """The original Module 6 protocol on the virtual robot, exactly, with its preset.
+
+    The robot (by default a new one) gets the signal chain as built (``preset("module6")``: the
+    force filter in the loop, 1 kHz hold, dead zone, auto-zero over the first 0.1 s, the loop
+    enabled at 0.2 s, pulley velocity from the capture unit); the reference is
+    ``A*sin(2*pi*f*t') - 1.5*A`` with ``t' = clock - 0.1 s`` (the calibration period), its
+    phase restarting at every 4 s trial, held at 1 kHz by the chain; the logged force is the
+    loop's filtered force at 50 Hz, quantized as the host logs it (0.085 N, times truncated to
+    ms); samples 51 to 200 of each trial are fitted with a free frequency and no offset,
+    ``vgain = a/A`` (:meth:`~handson_lab.measure.SweepResult.from_samples`).
+
+    Parameters
+    ----------
+    amplitude : float
+        A in N (1, 2 and 4 N in ``LAUNCH.m``).
+    robot : Robot, optional
+        Parameters and switches; its ``chain`` is replaced by the preset's.
+    bias : float, optional
+        N; -1.5*A by default, as in ``LAUNCH.m``.
+    frequencies : sequence of float
+        Hz; 0.5, 1, ... 12 Hz.
+    controller : optional
+        Instead of the preset's force P 6.5 (rad/s)/N into velocity P 1.2 V/(rad/s).
+    seed : int or None
+        Sensor-noise seed.
+    mode : {"batch", "sequential"}
+        ``"batch"``: every trial is its own run from rest (calibration and enable included),
+        side by side, which is fast; ``"sequential"``: one 96.1 s run, trial after trial, as
+        the real robot ran it. Both fit the same samples (seconds 1 to 4 of each trial).
+    trial_time : float
+        s per trial (4 in the original).
+
+    Returns
+    -------
+    SweepResult
+        The type that :meth:`~handson_lab.measure.SweepResult.from_log` gives for a real log.
+
+    See Also
+    --------
+    sine_sweep : the same protocol with any controller and without the chain.
+    """
+    from ..presets import preset
+    amplitude = positive(amplitude, "amplitude")
+    bias = -1.5 * amplitude if bias is None else float(bias)
+    if not math.isfinite(bias):
+        raise ValueError(f"bias must be finite, got {bias!r}")
+    if mode not in ("batch", "sequential"):
+        raise ValueError(f"mode must be 'batch' or 'sequential', got {mode!r}")
+    freqs = finite_array(list(frequencies), "frequencies")
+    if freqs.size == 0 or np.any(freqs <= 0):
+        raise ValueError("frequencies must be positive numbers")
+    p6 = preset("module6")
+    robot = p6.robot(robot)
+    controller = p6.controller if controller is None else controller
+    ts = robot.sample_time
+    every = int(round(TELEMETRY_PERIOD / ts))
+    spt = int(round(trial_time / TELEMETRY_PERIOD))
+    n_cal = int(round(CALIBRATION_TIME / ts))
+    K_trial = spt * every
+    t_loc = np.arange(K_trial + 1) * ts                    # t' = 0 ... trial_time
+    if mode == "batch":
+        ref = np.empty((n_cal + K_trial + 1, freqs.size))
+        ref[:n_cal] = bias
+        ref[n_cal:] = sweep_reference(t_loc, freqs, amplitude, bias)
+        tr = simulate(robot, controller, ref, log_every=every, seed=seed)
+        j0 = n_cal // every + 1                             # the first log at t' = 0.02 s
+        y = tr.force_meas[:, j0:j0 + spt].reshape(-1)
+        diverged_at = tr.diverged_at - CALIBRATION_TIME
+        over = np.abs(tr.command[:, j0:j0 + spt]) > robot.params.v_max
+        sat = over.mean(axis=1)
+    else:
+        ref = np.full(n_cal + freqs.size * K_trial + 1, bias)
+        for i, f in enumerate(freqs):
+            s0 = n_cal + i * K_trial
+            ref[s0:s0 + K_trial] = bias + amplitude * np.sin(2.0 * math.pi * f * t_loc[:-1])
+        tr = simulate(robot, controller, ref, log_every=every, seed=seed)
+        j0 = n_cal // every + 1
+        y = tr.force_meas[0, j0:j0 + freqs.size * spt]
+        dv = float(tr.diverged_at[0]) - CALIBRATION_TIME
+        diverged_at = np.array([dv - i * trial_time if dv >= i * trial_time else math.inf
+                                for i in range(freqs.size)]) if math.isfinite(dv) \
+            else np.full(freqs.size, math.inf)
+        over = np.abs(tr.command[0, j0:j0 + freqs.size * spt]) > robot.params.v_max
+        sat = over.reshape(freqs.size, spt).mean(axis=1)
+    t_all = (np.arange(freqs.size * spt) + 1) * TELEMETRY_PERIOD
+    t_all, y = telemetry(t_all, y)
+    return SweepResult.from_samples(
+        t_all, y, amplitude, bias, frequencies=freqs, trial_time=trial_time,
+        samples_per_trial=spt, signal="force_meas",
+        source=f"virtual robot, {p6.title}", diverged_at=np.asarray(diverged_at, dtype=float),
         saturated_fraction=np.asarray(sat, dtype=float))

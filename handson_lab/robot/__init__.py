@@ -3,6 +3,7 @@
 - ``signals``: what a controller can read (:data:`MEASUREMENTS`) and what a run logs
   (:class:`Trace`), and the flexure reading's conversion from deflection to torque and force;
 - ``nonideal``: the device's imperfections, one switch each (:class:`Nonidealities`);
+- ``chain``: the original firmware's signal chain, one field each (:class:`SignalChain`);
 - ``virtual``: the robot as one object, :class:`Robot` (parameters, environment, switches);
 - ``engine``: :func:`simulate`, the robot run under a controller, many trials at once.
 
@@ -25,6 +26,8 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "signals": ("MEASUREMENTS", "FLEXURE_READINGS", "flexure_scale", "flexure_step",
                 "Measurements", "Trace", "TRACE_SIGNALS"),
     "nonideal": ("Nonidealities", "NONLINEAR"),
+    "chain": ("SignalChain", "dead_zone", "telemetry", "HALL_COUNT", "CAPTURE_CLOCK",
+              "TELEMETRY_PERIOD", "TELEMETRY_FORCE_STEP"),
     "virtual": ("Robot",),
     "engine": ("simulate",),
     "..models.environments": ("Environment", "Free", "Clamped", "Detached", "Hand",

@@ -37,7 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .signals import FLEXURE_READINGS, MEASUREMENTS, Measurements, Trace, flexure_step
+from .chain import CAPTURE_CLOCK, HALL_COUNT, dead_zone
+from .signals import FLEXURE_READINGS, MEASUREMENTS, Measurements, Trace, flexure_scale
 from .virtual import Robot
 
 __all__ = ["simulate"]
@@ -70,10 +71,12 @@ class _Layout:
     ``v = [state | inputs of this sample]``. The state (``n_state`` rows, what ``M`` updates) is
     the plant's state, the encoder count of the previous sample, the velocity estimate, the
     controller's states, the voltage applied at the previous sample (with the computation
-    delay) and the flexure's deflection; the inputs of a sample are computed from the state
-    before the update: the encoder count, the deflection reading in sensor steps, the command,
-    the applied (saturated) voltage, the friction's sign, the reference and the environment's
-    inputs.
+    delay), the flexure's deflection and the force filter's output; the inputs of a sample are
+    computed from the state before the update: the encoder count, the deflection reading in
+    sensor steps (auto-zeroed), the command, the applied (saturated) voltage, the friction's
+    sign, the reference and the environment's inputs. The signal chain's rows (the filtered
+    and held reading, the capture unit's velocity) are state rows that the matrix carries
+    over and the per-sample steps overwrite when the chain says so.
     """
 
     n_plant: int          # plant states
@@ -90,7 +93,12 @@ class _Layout:
         self.applied_prev = k if self.delay else None
         k += 1 if self.delay else 0
         self.deflection = k
-        k += 1
+        # the signal chain as built: the force filter's output and the held reading (Hall
+        # counts), the capture unit's velocity, the time of its last edge and the encoder
+        # angle at the previous sample (both in samples and counts)
+        (self.hall_filter, self.reading, self.capture, self.last_edge,
+         self.counts_angle_prev) = range(k + 1, k + 6)
+        k += 6
         self.n_state = k
         (self.counts, self.deflection_steps, self.command, self.applied, self.friction_sign,
          self.reference) = range(k, k + 6)
@@ -113,11 +121,32 @@ def _measurement_matrix(robot: Robot, lay: _Layout) -> np.ndarray:
         Cm[row["omega_a"], lay.counts_prev] = -q / ts
     Cm[row["velocity"]] = Cm[row["omega_a"]] / p.rg
     Cm[row["theta_out"]] = Cm[row["theta_a"]] / p.rg
+    step = _reading_step(robot)
+    plain = _plain_reading(robot.chain)
     for reading in FLEXURE_READINGS:                # in sensor steps times one step's worth
-        Cm[row[reading], lay.deflection_steps] = flexure_step(p, reading)
+        Cm[row[reading], lay.deflection_steps if plain else lay.reading] = \
+            step * flexure_scale(p, reading)
     Cm[row["handle_angle"]] = Cm[row["theta_a"]] / N - Cm[row["deflection"]]
     Cm[row["handle_velocity"]] = Cm[row["omega_a"]] / N
+    Cm[row["pulley_angle"]] = Cm[row["theta_a"]] / N
+    if robot.chain.velocity == "capture":
+        Cm[row["pulley_velocity"], lay.capture] = q / N / ts   # counts per sample -> rad/s
+    else:
+        Cm[row["pulley_velocity"]] = Cm[row["omega_a"]] / N
     return Cm
+
+
+def _plain_reading(chain) -> bool:
+    """True if the controller reads the Hall steps as they are (no filter, hold, dead zone)."""
+    return not chain.force_filter and chain.hold == 0 and chain.dead_zone == 0
+
+
+def _reading_step(robot: Robot) -> float:
+    """One step of the Hall reading in rad of deflection: an ADC count (as built) or q_defl."""
+    p = robot.params
+    if robot.chain.hall_counts:
+        return HALL_COUNT * p.Lh / p.kf
+    return p.q_defl
 
 
 def _controller_lti(controller, ts: float):
@@ -140,7 +169,8 @@ def _batch_size(ref: np.ndarray, ctrl_b: int, n: int | None) -> int:
 
 def simulate(robot: Robot, controller, reference=0.0, duration: float | None = None, *,
              n: int | None = None, seed: int | None = 0, log_every: int = 1,
-             initial: np.ndarray | None = None, check_every: int = 20) -> Trace:
+             initial: np.ndarray | None = None, check_every: int = 20,
+             disturbance=None) -> Trace:
     """Run the virtual robot under a controller, many trials at once.
 
     Parameters
@@ -169,6 +199,9 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         ``final_state`` of an earlier trace to continue from (same robot and controller).
     check_every : int
         Samples between divergence checks.
+    disturbance : float, callable or ndarray, optional
+        Volts added to the controller's command before the saturation (Module 4's torque
+        pulse), given like ``reference``.
 
     Returns
     -------
@@ -203,6 +236,9 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         ref = _as_batch_array(reference(t), K, "reference(t)")
     else:
         ref = _as_batch_array(reference, K, "reference")
+    dist = None if disturbance is None else (
+        _as_batch_array(disturbance(t), K, "disturbance(t)") if callable(disturbance)
+        else _as_batch_array(disturbance, K, "disturbance"))
     if not callable(controller):
         raise ValueError("controller must be a controller from handson_lab.controllers or a "
                          "function f(t, meas, ref) -> volts")
@@ -235,6 +271,13 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     if ni.computation_delay:
         M[lay.applied_prev, lay.applied] = 1.0
     M[lay.deflection, :] = plant.c_deflection @ M[xs, :]
+    chain = robot.chain
+    if chain.force_filter:                          # b/(z - a) on the (zeroed) Hall counts
+        M[lay.hall_filter, lay.hall_filter] = fa
+        M[lay.hall_filter, lay.deflection_steps] = fb
+    for held in (lay.reading, lay.capture, lay.last_edge):   # held until overwritten
+        M[held, held] = 1.0
+    M[lay.counts_angle_prev, plant.index("theta_a")] = 1.0 / q
     Cu = np.zeros((1, lay.n_work))
     if fused is not None:
         Mb = np.broadcast_to(M, (fused.batch, lay.n_state, lay.n_work)).copy()
@@ -268,7 +311,12 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         offset = prof[:, None] if offset is None else offset + prof[:, None]
     if offset is not None:
         offset = np.ascontiguousarray(np.broadcast_to(offset, (K, B)))
+    n_hold = max(chain.samples(chain.hold, ts), 1)
+    if n_hold > 1:                                  # the reference held like the force loop
+        ref = ref[(np.arange(K) // n_hold) * n_hold]
     ref = np.ascontiguousarray(np.broadcast_to(ref, (K, B)))
+    if dist is not None:
+        dist = np.ascontiguousarray(np.broadcast_to(dist, (K, B)))
     env = np.ascontiguousarray(np.broadcast_to(env_sig[:, :, None], (K, ne, B))) if ne else None
 
     # -- working buffers ------------------------------------------------------------------------
@@ -288,6 +336,9 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         # counts_prev = first count, so the first velocity difference is zero
         va[lay.counts_prev] = np.floor(va[plant.index("theta_a")] / q) \
             if ni.encoder_quantization else va[plant.index("theta_a")] / q
+        va[lay.counts_angle_prev] = va[plant.index("theta_a")] / q
+        # no edge yet: the first period is "forever" (finite: the matrix multiplies it by 0)
+        va[lay.last_edge] = -1e12
     bounds_map = robot.divergence_bounds()
     bounds = np.full((lay.n_state, 1), np.inf)
     for s, b in bounds_map.items():
@@ -303,7 +354,18 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     ia = plant.index("theta_a")
     iw = plant.index("omega_a")
     inv_q = 1.0 / q
-    inv_qd = 1.0 / p.q_defl
+    inv_qd = 1.0 / _reading_step(robot)
+    n_cal = chain.samples(chain.auto_zero, ts)
+    n_en = chain.samples(chain.enable_at, ts)
+    dz = float(chain.dead_zone)
+    filt = chain.force_filter
+    plain_reading = _plain_reading(chain)
+    zero_sum, zero = np.zeros(B), np.zeros(B)
+    capture = chain.velocity == "capture"
+    thc = np.empty(B)
+    if capture:
+        dcnt, lvl, frac = np.empty(B), np.empty(B), np.empty(B)
+        moved = np.empty(B, dtype=bool)
     inv_ws = 1.0 / p.omega_s
     vmax = p.v_max
     quant_e = ni.encoder_quantization
@@ -329,11 +391,13 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     with np.errstate(all="ignore"):
         for k in range(K):
             (theta, omega, counts, steps, defl, command, applied, friction, ref_now, env_now, v_col,
-             _) = rc
+             *_) = rc
             # sensors: encoder counts and the deflection reading
-            np.multiply(theta, inv_q, out=counts)
+            np.multiply(theta, inv_q, out=thc)
             if quant_e:
-                np.floor(counts, out=counts)
+                np.floor(thc, out=counts)
+            else:
+                np.copyto(counts, thc)
             if offset is not None:
                 np.add(defl, offset[k], out=steps)
                 np.multiply(steps, inv_qd, out=steps)
@@ -341,7 +405,35 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
                 np.multiply(defl, inv_qd, out=steps)
             if quant_f:
                 np.rint(steps, out=steps)
+            if n_cal:                                # auto-zero on the first samples' mean
+                if k < n_cal:
+                    np.add(zero_sum, steps, out=zero_sum)
+                    np.divide(zero_sum, k + 1, out=zero)
+                np.subtract(steps, zero, out=steps)
             np.copyto(ref_now, ref[k])
+            # the flexure reading the controller sees: filtered, held, dead zone
+            if not plain_reading and k % n_hold == 0:
+                state = rc[-1]
+                src = state[lay.hall_filter] if filt else steps
+                if dz:
+                    dead_zone(src, dz, out=state[lay.reading])
+                else:
+                    np.copyto(state[lay.reading], src)
+            if capture:                              # the capture unit: one count over its period
+                state = rc[-1]
+                prev = state[lay.counts_prev]
+                np.subtract(counts, prev, out=dcnt)
+                if dcnt.any():
+                    np.not_equal(dcnt, 0.0, out=moved)
+                    np.maximum(counts, prev, out=lvl)            # the count boundary crossed
+                    last = state[lay.counts_angle_prev]
+                    np.subtract(lvl, last, out=lvl)
+                    np.subtract(thc, last, out=frac)
+                    np.divide(lvl, frac, out=frac, where=moved)
+                    np.add(frac, k - 1, out=frac)                # edge time, in samples
+                    np.subtract(frac, state[lay.last_edge], out=lvl)   # period, in samples
+                    np.copyto(state[lay.last_edge], frac, where=moved)
+                    np.divide(dcnt, lvl, out=state[lay.capture], where=moved)
             if ne:
                 np.copyto(env_now, env[k])
             # controller
@@ -355,6 +447,10 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
             else:
                 np.dot(Cu, cur, out=ucol)
                 np.copyto(command, ucol[0])
+            if dist is not None:
+                np.add(command, dist[k], out=command)
+            if k < n_en:                             # the loop is enabled at enable_at
+                command.fill(0.0)
             if sat:
                 np.minimum(command, vmax, out=applied)
                 np.maximum(applied, -vmax, out=applied)
@@ -373,6 +469,8 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
                 np.copyto(rn[-1], tmpB[:, :, 0].T)   # the state rows of the next v
             else:
                 np.dot(Mz, cur, out=rn[-1])
+            if k < n_en and lay.n_controller:
+                rn[-1][lay.controller] = 0.0
             cur, nxt = nxt, cur
             rc, rn = rn, rc
             if (k + 1) % check_every == 0 or k == K - 1:
@@ -449,5 +547,6 @@ def _make_trace(robot, lay, log, t, Cm, diverged_step, final_state, ts, samples_
         omega_h=omega_h.copy(), force=torque / p.Lh,
         theta_a_meas=meas[mrow["theta_a"]].copy(), omega_a_meas=meas[mrow["omega_a"]].copy(),
         velocity_meas=meas[mrow["velocity"]].copy(), force_meas=meas[mrow["force"]].copy(),
+        pulley_velocity_meas=meas[mrow["pulley_velocity"]].copy(),
         diverged_at=diverged_at, ts=ts, samples_run=int(samples_run), final_state=final_state)
 

@@ -30,10 +30,12 @@ __all__ = ["MEASUREMENTS", "FLEXURE_READINGS", "flexure_scale", "flexure_step", 
 #: the gear output (rad, /rg); ``deflection`` flexure deflection reading (rad); ``torque``
 #: flexure torque estimate kf*deflection (N*m); ``force`` handle force estimate torque/Lh (N);
 #: ``handle_angle`` theta_a/N - deflection (rad, pulley side); ``handle_velocity``
-#: omega_a/N (rad/s, pulley side; neglects the deflection's rate).
+#: omega_a/N (rad/s, pulley side; neglects the deflection's rate); ``pulley_angle``
+#: theta_a/N (rad); ``pulley_velocity`` the pulley's speed as the signal chain measures it (rad/s:
+#: the capture unit as built, else omega_a/N; :class:`~handson_lab.robot.chain.SignalChain`).
 MEASUREMENTS: tuple[str, ...] = (
     "theta_a", "omega_a", "velocity", "theta_out", "deflection", "torque", "force",
-    "handle_angle", "handle_velocity",
+    "handle_angle", "handle_velocity", "pulley_angle", "pulley_velocity",
 )
 
 
@@ -111,7 +113,9 @@ class Trace:
         True force at the handle, flexure torque / Lh (N), damping included.
     theta_a_meas, omega_a_meas, velocity_meas, force_meas : ndarray
         What the controller saw: encoder angle, velocity estimate (motor side and gear output)
-        and the force reading.
+        and the force reading (with the signal chain as built: filtered, held, dead zone).
+    pulley_velocity_meas : ndarray
+        The pulley's measured speed (rad/s; the capture unit's with the chain as built).
     diverged_at : ndarray
         Time (s) at which each trial diverged, ``inf`` if it did not.
     ts : float
@@ -138,6 +142,7 @@ class Trace:
     omega_a_meas: np.ndarray
     velocity_meas: np.ndarray
     force_meas: np.ndarray
+    pulley_velocity_meas: np.ndarray
     diverged_at: np.ndarray
     ts: float
     samples_run: int = 0

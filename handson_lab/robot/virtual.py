@@ -18,6 +18,7 @@ from ..models.environments import Clamped, Environment
 from ..models.motor import total_ratio
 from ..models.plant import PlantModel, discretize_zoh, plant_model
 from ..params import ParameterSet
+from .chain import SignalChain
 from .nonideal import Nonidealities
 from .signals import flexure_step
 
@@ -38,6 +39,9 @@ class Robot:
         By default all on.
     ts : float, optional
         Controller sample time (s); by default ``params.ts`` (0.1 ms).
+    chain : SignalChain
+        The firmware between sensors and controller; by default none of it (Modules 1 to 3),
+        ``SignalChain.as_built()`` for the original force models.
 
     Examples
     --------
@@ -50,6 +54,7 @@ class Robot:
     environment: Environment = field(default_factory=Clamped)
     nonideal: Nonidealities = field(default_factory=Nonidealities)
     ts: float | None = None
+    chain: SignalChain = field(default_factory=SignalChain)
 
     def __post_init__(self):
         if not isinstance(self.params, ParameterSet):
@@ -60,6 +65,8 @@ class Robot:
                              f"got {self.environment!r}")
         if not isinstance(self.nonideal, Nonidealities):
             raise ValueError(f"nonideal must be a Nonidealities, got {self.nonideal!r}")
+        if not isinstance(self.chain, SignalChain):
+            raise ValueError(f"chain must be a SignalChain, got {self.chain!r}")
         if self.ts is not None and not (math.isfinite(self.ts) and 0 < self.ts <= 0.01):
             raise ValueError(f"ts must be a sample time in (0, 0.01] s, got {self.ts!r}")
 
@@ -78,9 +85,10 @@ class Robot:
 
         Keywords that name a parameter of ``params`` change it (SI units); keywords that name a
         switch of :class:`Nonidealities` change that; ``params=``, ``nonideal=``,
-        ``environment=`` and ``ts=`` replace those wholesale (applied first).
+        ``environment=``, ``ts=`` and ``chain=`` replace those wholesale (applied first).
         """
         env = changes.pop("environment", self.environment)
+        chain = changes.pop("chain", self.chain)
         ts = changes.pop("ts", self.ts)
         base_params = changes.pop("params", self.params)
         base_nonideal = changes.pop("nonideal", self.nonideal)
@@ -96,7 +104,7 @@ class Robot:
                              f"({', '.join(Nonidealities.names())})")
         params = base_params.replace(**changes) if changes else base_params
         nonideal = base_nonideal.replace(**switches) if switches else base_nonideal
-        return Robot(params, env, nonideal, ts)
+        return Robot(params, env, nonideal, ts, chain)
 
     @cached_property
     def plant(self) -> PlantModel:

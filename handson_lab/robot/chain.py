@@ -1,0 +1,155 @@
+"""The original lab's signal chain, as built: what the firmware does between sensor and loop.
+
+The original Simulink models (``../shared/handout/original-lab.md``, "Common to every model")
+process the Hall sensor's counts and the encoder before a controller sees them. Each step is a
+field of :class:`SignalChain`, switchable like a :class:`~handson_lab.robot.Nonidealities`
+switch; ``SignalChain()`` is the plain robot of Modules 1 to 3 (none of them), and
+:meth:`SignalChain.as_built` is the chain of the force models (Modules 2 and 4 to 6).
+
+=================== ============================================================================
+field               as built (original-lab.md)
+=================== ============================================================================
+``hall_counts``     the Hall reading in ADC counts of 85/4096 N (``force = counts*(5/4096)*(1/5)*85``)
+``auto_zero``       counts zeroed on their mean over the first 0.1 s ("Automatic Calibration")
+``force_filter``    0.004988/(z - 0.995) on the counts at 10 kHz, *inside* the loop: the loop feeds
+                    back, and the host logs, the filtered force
+``hold``            force reading and reference held at 1 kHz ("Rate Transition", 0.001 s)
+``dead_zone``       +-2 counts after the hold (+-3 in Module 2, +-2.5 in the mass-spring model),
+                    Simulink's Dead Zone: zero inside, shifted by the threshold outside
+``velocity``        "capture": pulley velocity from the encoder's capture unit (one count over the
+                    period between edges, timed by a 90 MHz/32 clock); "filtered": the filtered
+                    differenced encoder of Modules 1 to 3
+``enable_at``       the loop's output multiplied by a step at 0.2 s
+=================== ============================================================================
+
+The 50 Hz telemetry (int32(1000*x), 0.085 N steps of logged force) is how the host *logs*, not
+what the loop sees: :func:`telemetry` applies it to a logged signal.
+
+>>> SignalChain.as_built().dead_zone, SignalChain().force_filter
+(2.0, False)
+>>> dead_zone(np.array([-3.0, -1.0, 2.5]), 2.0)
+array([-1. ,  0. ,  0.5])
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SignalChain", "dead_zone", "telemetry", "HALL_COUNT", "CAPTURE_CLOCK",
+           "TELEMETRY_PERIOD", "TELEMETRY_FORCE_STEP"]
+
+#: N of handle force per Hall ADC count: 5 V over 4096 counts, /5, x 85 N (original-lab.md,
+#: "hall2Force").
+HALL_COUNT = 85.0 / 4096.0
+
+#: Hz: the capture unit's clock, 90 MHz / 32 (original-lab.md, "velocity").
+CAPTURE_CLOCK = 90e6 / 32.0
+
+#: s: the host's logging period (50 Hz; original-lab.md, "telemetry").
+TELEMETRY_PERIOD = 0.02
+
+#: N: one step of the logged force (the host logs int32(1000*x) of a value in units of 85 N, so
+#: the logged force moves in steps of 85/1000 N; original-lab.md and the sample logs' README).
+TELEMETRY_FORCE_STEP = 85.0 / 1000.0
+
+_VELOCITY = ("filtered", "capture")
+
+
+@dataclass(frozen=True)
+class SignalChain:
+    """The firmware between the sensors and the controller (see the module's table).
+
+    Parameters
+    ----------
+    hall_counts : bool
+        Quantize the Hall reading in ADC counts of :data:`HALL_COUNT` N (else in the robot's
+        ``q_defl`` steps, the 0.05 N resolution of Modules 1 to 3).
+    auto_zero : float
+        s of calibration at the start (0.1 as built; 0: none).
+    force_filter : bool
+        The 0.004988/(z - 0.995) filter on the counts, inside the loop.
+    hold : float
+        s: force reading and reference held this long (0.001 as built; 0: every sample).
+    dead_zone : float
+        Counts each side (2 as built; 0: none).
+    velocity : {"filtered", "capture"}
+        Where ``pulley_velocity`` comes from.
+    enable_at : float
+        s: the controller's output is zero (and its states held at zero) before this time.
+    """
+
+    hall_counts: bool = False
+    auto_zero: float = 0.0
+    force_filter: bool = False
+    hold: float = 0.0
+    dead_zone: float = 0.0
+    velocity: str = "filtered"
+    enable_at: float = 0.0
+
+    def __post_init__(self):
+        for name in ("hall_counts", "force_filter"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ValueError(f"SignalChain.{name} must be True or False, "
+                                 f"got {getattr(self, name)!r}")
+        for name in ("auto_zero", "hold", "dead_zone", "enable_at"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"SignalChain.{name} must be a number >= 0, got {v!r}")
+        if self.velocity not in _VELOCITY:
+            raise ValueError(f"SignalChain.velocity must be one of {_VELOCITY}, "
+                             f"got {self.velocity!r}")
+
+    @classmethod
+    def as_built(cls, dead_zone: float = 2.0, velocity: str = "capture") -> "SignalChain":
+        """Every step as the original force models have it (original-lab.md)."""
+        return cls(hall_counts=True, auto_zero=0.1, force_filter=True, hold=0.001,
+                   dead_zone=dead_zone, velocity=velocity, enable_at=0.2)
+
+    def replace(self, **changes) -> "SignalChain":
+        """A copy with some fields changed: ``SignalChain.as_built().replace(dead_zone=0)``."""
+        unknown = [k for k in changes if k not in self.names()]
+        if unknown:
+            raise ValueError(f"unknown signal-chain field {', '.join(map(repr, unknown))}; "
+                             f"known: {', '.join(self.names())}")
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        """The fields' names, in order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @property
+    def active(self) -> bool:
+        """True if any step differs from the plain robot's."""
+        return self != SignalChain()
+
+    def samples(self, seconds: float, ts: float) -> int:
+        """A duration of this chain (``hold``, ``auto_zero``, ``enable_at``) in samples of ``ts``."""
+        return int(round(seconds / ts))
+
+
+def dead_zone(x: np.ndarray, width: float, out: np.ndarray | None = None) -> np.ndarray:
+    """Simulink's Dead Zone block, symmetric: 0 inside +-``width``, ``x -+ width`` outside."""
+    out = np.empty_like(x) if out is None else out
+    np.abs(x, out=out)
+    np.subtract(out, width, out=out)
+    np.maximum(out, 0.0, out=out)
+    np.copysign(out, x, out=out)
+    out += 0.0                    # -0.0 -> 0.0
+    return out
+
+
+def telemetry(t: np.ndarray, y: np.ndarray, step: float = TELEMETRY_FORCE_STEP
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """A signal as the host logs it: times truncated to ms, values rounded to ``step``.
+
+    The board sends int32(1000*x); ``step`` is what one unit of that integer is worth in the
+    signal's unit (0.085 N for the force). Rounding to nearest is MATLAB's int32().
+    """
+    t = np.floor(np.asarray(t, dtype=float) * 1000.0 + 1e-9) / 1000.0
+    y = np.rint(np.asarray(y, dtype=float) / step) * step
+    return t, y

@@ -1,0 +1,134 @@
+"""The signal chain as built (robot/chain.py), element by element, against hand values."""
+
+import math
+
+import numpy as np
+import pytest
+
+from handson_lab.controllers import PI
+from handson_lab.presets import PRESETS, preset, pulse
+from handson_lab.robot import (CAPTURE_CLOCK, HALL_COUNT, TELEMETRY_FORCE_STEP, Free,
+                               PositionProfile, Robot, SignalChain, dead_zone, simulate,
+                               telemetry)
+
+LIN = dict(sensor_noise=False, friction=False, voltage_saturation=False)
+
+
+def test_count_scaling_is_85_over_4096_newton():
+    assert HALL_COUNT == pytest.approx(5 / 4096 / 5 * 85)        # original-lab.md, hall2Force
+    assert HALL_COUNT == pytest.approx(0.0207519531)
+    assert TELEMETRY_FORCE_STEP == pytest.approx(0.085)
+    assert CAPTURE_CLOCK == pytest.approx(2.8125e6)
+
+
+def test_dead_zone_is_simulinks_shifted_dead_zone():
+    x = np.array([-5.0, -2.0, -1.99, 0.0, 1.0, 2.0, 2.5, 7.0])
+    assert dead_zone(x, 2.0).tolist() == [-3.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5, 5.0]
+    assert dead_zone(x, 0.0).tolist() == x.tolist()
+
+
+def test_telemetry_truncates_times_to_ms_and_rounds_force_to_0085():
+    t, y = telemetry(np.array([0.0199, 0.0401]), np.array([0.04, 0.13]))
+    assert t.tolist() == [0.019, 0.04]
+    assert y == pytest.approx([0.0, 0.17])
+
+
+def _open_loop_reading(chain, defl_profile, duration=0.05, **switches):
+    """Hall reading of a prescribed deflection: the pulley held still (a huge drive damping),
+    the handle moved by a prescribed profile."""
+    env = PositionProfile(lambda t: -defl_profile(t))       # deflection = theta_p - theta_h
+    r = Robot(environment=env, chain=chain).replace(**{**LIN, **switches}, bm=10.0)
+    tr = simulate(r, lambda t, m, ref: 0.0 * m.force, 0.0, duration)
+    return r, tr
+
+
+def test_force_filter_dc_gain_and_pole():
+    # a constant 100-count deflection: the filtered reading approaches 100*0.004988/0.005
+    chain = SignalChain(hall_counts=True, force_filter=True)
+    q = HALL_COUNT * Robot().params.Lh / Robot().params.kf          # rad per count
+    r, tr = _open_loop_reading(chain, lambda t: np.full_like(t, 100.0 * q), duration=0.5)
+    counts = tr.force_meas[0] / HALL_COUNT
+    assert counts[-1] == pytest.approx(100 * 0.004988 / 0.005, rel=1e-4)   # DC gain 0.9976
+    # y[k] = 0.995 y[k-1] + 0.004988*100 from y[0] = 0: y[k] = 99.76*(1 - 0.995^k)
+    k = np.arange(1, 200)
+    assert counts[k] == pytest.approx(99.76 * (1 - 0.995 ** k), rel=1e-3)
+    assert -math.log(0.995) / 1e-4 == pytest.approx(50.1, abs=0.05)      # pole, rad/s
+
+
+def test_hold_keeps_the_reading_for_ten_samples():
+    chain = SignalChain(hall_counts=True, hold=0.001)
+    q = HALL_COUNT * Robot().params.Lh / Robot().params.kf
+    r, tr = _open_loop_reading(chain, lambda t: np.floor(t / 1e-4 + 1e-9) * q, duration=0.003)
+    counts = np.rint(tr.force_meas[0] / HALL_COUNT)
+    # the deflection rises one count a sample; the reading moves every 10th sample only
+    assert counts[:25].tolist() == [0] * 10 + [10] * 10 + [20] * 5
+
+
+def test_reference_is_held_at_one_kilohertz():
+    r = Robot(chain=SignalChain(hold=0.001)).replace(**LIN)
+    ramp = np.arange(30) * 1.0
+    tr = simulate(r, PI(0.0, 0.0, "force"), ramp)
+    assert tr.reference[0].tolist() == [0.0] * 10 + [10.0] * 10 + [20.0] * 10
+
+
+def test_dead_zone_of_the_held_reading():
+    chain = SignalChain(hall_counts=True, dead_zone=2.0)
+    q = HALL_COUNT * Robot().params.Lh / Robot().params.kf
+    r, tr = _open_loop_reading(chain, lambda t: np.full_like(t, 5.0 * q), duration=0.001)
+    assert np.rint(tr.force_meas[0, -1] / HALL_COUNT) == 3.0
+
+
+def test_auto_zero_removes_a_preload_present_at_start():
+    chain = SignalChain(hall_counts=True, auto_zero=0.1)
+    q = HALL_COUNT * Robot().params.Lh / Robot().params.kf
+    # 40 counts of preload from the start, 60 more from 0.15 s: only the 60 are seen
+    r, tr = _open_loop_reading(chain, lambda t: (40.0 + 60.0 * (t >= 0.15)) * q, duration=0.2)
+    counts = tr.force_meas[0] / HALL_COUNT
+    assert counts[1100] == pytest.approx(0.0, abs=1e-9)
+    assert counts[-1] == pytest.approx(60.0, abs=1e-9)
+
+
+def test_loop_enabled_at_0_2_s():
+    r = Robot(chain=SignalChain(enable_at=0.2)).replace(**LIN)
+    tr = simulate(r, PI(5.0, 0.0, "force"), 1.0, 0.3)
+    assert np.all(tr.command[0, :2000] == 0.0)
+    assert tr.command[0, 2000] == pytest.approx(5.0)
+
+
+def test_capture_unit_reads_a_steady_speed_to_a_fraction_of_a_percent():
+    # 3 V on a free handle: the motor settles near 150 rad/s, 0.15 counts a sample, far too slow
+    # for a differenced encoder (0 or 1 count a sample); the capture unit times each edge
+    r = Robot(environment=Free(), chain=SignalChain(velocity="capture")).replace(**LIN)
+    tr = simulate(r, lambda t, m, ref: np.full_like(m.force, 3.0), 0.0, 0.5)
+    w_true = tr.omega_a[0, -1000:] / r.N
+    w_cap = tr.pulley_velocity_meas[0, -1000:]
+    assert np.max(np.abs(w_cap / w_true - 1.0)) < 0.005
+    raw = Robot(environment=Free()).replace(**LIN, velocity_filter=False)
+    w_raw = simulate(raw, lambda t, m, ref: np.full_like(m.force, 3.0), 0.0, 0.5)
+    assert np.max(np.abs(w_raw.pulley_velocity_meas[0, -1000:] / w_true - 1.0)) > 0.5
+
+
+def test_every_preset_runs_and_names_its_source():
+    for name in PRESETS:
+        gains = {"kp": 2.0, "ki": 20.0} if name == "module2_force" else {}
+        p = preset(name, **gains)
+        assert "original-lab.md" in p.source and p.gains
+        tr = simulate(p.robot(), p.controller, -1.0 if "wall" not in name else 0.0, 0.3,
+                      disturbance=p.disturbance)
+        assert not tr.diverged.any(), name
+
+
+def test_preset_errors_name_the_culprit():
+    with pytest.raises(ValueError, match="module2_force needs"):
+        preset("module2_force")
+    with pytest.raises(ValueError, match="no gain 'kd'"):
+        preset("module6", kd=1.0)
+    with pytest.raises(ValueError, match="unknown preset"):
+        preset("module7")
+    with pytest.raises(ValueError, match="dead_zone"):
+        SignalChain(dead_zone=-1.0)
+
+
+def test_module4_pulse_is_100_volts_for_half_of_five_seconds_after_three():
+    t = np.array([0.0, 2.99, 3.0, 5.49, 5.5, 8.0, 10.6])
+    assert pulse(t).tolist() == [0, 0, 100, 100, 0, 100, 0]
