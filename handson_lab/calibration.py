@@ -20,7 +20,14 @@ continuous force       15 N         force held at the motor's continuous current
 The sweeps run past the original 12 Hz (to 20 Hz) because two of the published bandwidths sit at
 or above 12 Hz and a crossing cannot be read beyond the last frequency measured.
 
-The force figures are measured on :data:`handson_lab.device.PAPER_DEVICE` (the paper's flexure,
+Two calibrations live here. :func:`reproduce_specs` is the older one: :data:`DEVICE`'s ``bm``
+and the invented force cascade (:func:`~handson_lab.controllers.lab_force_cascade`) were chosen
+so that the paper's figures come out. :func:`predict_specs` is the robot identified on the real
+logs (:data:`~handson_lab.device.IDENTIFIED_DEVICE`, ``tools/identify_robot.py``) under the
+original presets (:mod:`handson_lab.presets`), each figure marked "fitted" (the identification
+used it), "predicted" (it did not) or "by construction".
+
+The force figures of :func:`reproduce_specs` are measured on :data:`handson_lab.device.PAPER_DEVICE` (the paper's flexure,
 kf = 4 N*m/rad), on which the paper measured them; :func:`reproduce_specs` takes any parameter
 set, so a notebook can show what the handout's kf = 5 N*m/rad gives.
 
@@ -43,13 +50,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .controllers import lab_force_cascade, lab_velocity_pi
-from .device import PAPER_DEVICE
-from .experiments import continuous_force, sine_sweep, speed_test
+from .device import IDENTIFIED_DEVICE, PAPER_DEVICE
+from .experiments import continuous_force, force_bandwidth_sweep, sine_sweep, speed_test
 from .params import ParameterSet
 from .robot import Clamped, Detached, Robot
 
 __all__ = ["SpecCheck", "PUBLISHED", "BASIS", "CALIBRATION_FREQUENCIES", "VELOCITY_AMPLITUDE",
-           "FORCE_AMPLITUDES", "reproduce_specs"]
+           "FORCE_AMPLITUDES", "reproduce_specs", "PREDICTION_BASIS", "ORIGINAL_VELOCITY_AMPLITUDE",
+           "predict_specs"]
 
 #: What each agreement rests on (see the module docstring).
 BASIS = {
@@ -141,3 +149,46 @@ def reproduce_specs(params: ParameterSet = PAPER_DEVICE, *, seed: int = 0) -> li
     }
     return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k]), BASIS[k])
             for k in PUBLISHED]
+
+
+#: What each figure of :func:`predict_specs` rests on.
+PREDICTION_BASIS = {
+    "velocity bandwidth": "predicted: the original velocity Bode test, not used in the fit",
+    "small force bandwidth": "fitted: the 1 N and 2 N logs identified kf, bm and tau_c",
+    "large force bandwidth": "predicted: 4 N was not logged; read as LAUNCH.m's largest",
+    "nominal speed": "predicted: bm and tau_c come from the force logs, not from a speed test",
+    "continuous force": "by construction: i_cont is defined from it",
+}
+
+#: rad/s at the gear output: the original velocity Bode test's amplitude (``Amplitude`` block,
+#: module1/Bode Test/velocity_sin.slx; original-lab.md).
+ORIGINAL_VELOCITY_AMPLITUDE = 15.0
+
+
+def predict_specs(params: ParameterSet = IDENTIFIED_DEVICE, *, seed: int = 0) -> list[SpecCheck]:
+    """The published figures from the identified robot under the original presets (seconds).
+
+    The velocity bandwidth is the original velocity Bode test (``preset("module1_velocity")``,
+    PI 8/40, A = 15 rad/s, detached motor, 0.5-20 Hz); the force bandwidths are the original
+    Module 6 protocol (:func:`~handson_lab.experiments.force_bandwidth_sweep`, run on to 20 Hz)
+    at 1 N and at 4 N (LAUNCH.m's largest amplitude, read as "large"); speed and continuous force
+    as in :func:`reproduce_specs`. :attr:`SpecCheck.basis` says which were fitted.
+    """
+    from .presets import preset
+    freqs = CALIBRATION_FREQUENCIES
+    p1 = preset("module1_velocity")
+    vel = sine_sweep(p1.robot(Robot(params, Detached())), p1.controller,
+                     ORIGINAL_VELOCITY_AMPLITUDE, frequencies=freqs, signal="velocity_meas",
+                     seed=seed)
+    robot = Robot(params, Clamped())
+    small, large = (force_bandwidth_sweep(a, robot=robot, frequencies=freqs, seed=seed)
+                    for a in FORCE_AMPLITUDES)
+    values = {
+        "velocity bandwidth": vel.bandwidth().hz,
+        "small force bandwidth": small.bandwidth().hz,
+        "large force bandwidth": large.bandwidth().hz,
+        "nominal speed": speed_test(Robot(params)).rpm,
+        "continuous force": continuous_force(Robot(params)).force,
+    }
+    return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k]),
+                      PREDICTION_BASIS[k]) for k in PUBLISHED]

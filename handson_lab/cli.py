@@ -10,6 +10,11 @@ value of its module's keys.
 ``handson-lab grade SUBMISSION.ipynb|FOLDER ... --out DIR [--key KEY.json] [--timeout S]
 [--jobs N]`` runs and grades submissions (see :mod:`handson_lab.grading`). Without ``--key``,
 the key is made first from the solution notebooks, in a temporary folder.
+
+``handson-lab sweep --amplitude A [--bias B] [--preset module6] [--seed N] --out DIR`` runs the
+original Module 6 protocol on the identified virtual robot and writes ``DIR/BW_<A>_<bias>.mat``
+(``t_all``, ``f_all``, ``vgain``), the format of the real robot's logs, which the original
+MATLAB scripts and :func:`handson_lab.matlog.read_bode_log` read.
 """
 
 from __future__ import annotations
@@ -249,6 +254,27 @@ def _grade_command(parser, args) -> int:
     return 0
 
 
+def _sweep_command(parser, args) -> int:
+    from .experiments.sweep import force_bandwidth_sweep
+    from .matlog import write_bode_log
+    from .presets import PRESETS, preset
+
+    if args.preset not in PRESETS:
+        parser.error(f"--preset: unknown preset {args.preset!r}; presets: {', '.join(PRESETS)}")
+    if not (args.amplitude > 0):
+        parser.error(f"--amplitude must be a positive force in N, got {args.amplitude}")
+    p = preset(args.preset)
+    if args.preset != "module6":
+        parser.error("--preset: the force sweep runs the Module 6 set-up (module6); "
+                     f"{args.preset} is not a force-sweep set-up")
+    sweep = force_bandwidth_sweep(args.amplitude, bias=args.bias, seed=args.seed,
+                                  controller=p.controller)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = write_bode_log(sweep.to_log("f_all"), args.out)
+    print(f"wrote {path}: {sweep.frequencies.size} trials, -3 dB at {sweep.bandwidth()}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="handson-lab", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -282,8 +308,15 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--data", type=Path,
                    help="folder whose files the submissions read as ../data (default: the "
                         "course pack's data/)")
+    w = sub.add_parser("sweep", help="write a simulated Module 6 force-sweep log (BW_<A>_<bias>.mat)")
+    w.add_argument("--amplitude", type=float, required=True, help="force amplitude A, N")
+    w.add_argument("--bias", type=float, help="bias, N (default -1.5*A, as LAUNCH.m)")
+    w.add_argument("--preset", default="module6", help="the original set-up (default module6)")
+    w.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
+    w.add_argument("--out", type=Path, required=True, help="output folder")
     args = parser.parse_args(argv)
-    command = {"key": _key_command, "student": _student_command, "grade": _grade_command}
+    command = {"key": _key_command, "student": _student_command, "grade": _grade_command,
+               "sweep": _sweep_command}
     return command[args.command](parser, args)
 
 

@@ -32,7 +32,8 @@ import math
 
 from .params import TABLE1, TABLE2, Parameter, ParameterSet
 
-__all__ = ["DEVICE", "PAPER_DEVICE", "EXTRA_SYMBOLS", "LEAF_THICKNESS_TOLERANCE"]
+__all__ = ["DEVICE", "PAPER_DEVICE", "IDENTIFIED_DEVICE", "IDENTIFIED", "EXTRA_SYMBOLS",
+           "LEAF_THICKNESS_TOLERANCE"]
 
 _FACTS = "device-facts.md"
 _LAB = "original lab files (github.com/HMILab/HandsOnSEA)"
@@ -188,6 +189,47 @@ PAPER_DEVICE: ParameterSet = ParameterSet("HandsOn-SEA virtual device, paper's f
               reading="the handout's Table 1 says 5000 N-mm/rad; the paper's specs were "
                       "measured on the 4000 N-mm/rad device")
     if p.symbol == "kf" else p for p in DEVICE.parameters))
+
+
+# -- identified on the real robot's force sweeps ---------------------------------------------
+_IDENT_SRC = ("identified from the real robot's force sweeps BW_1_-1.5.mat and BW_2_-3.mat "
+              "(original Module 6 protocol and preset, signal chain as built; "
+              "tools/identify_robot.py, least squares of simulated against measured gains in dB)")
+_RIDGE = ("force logs alone cannot separate the flexure's stiffness from the drive's damping: "
+          "the loop gain goes with kf/(Km*ke/R + bm), so a stiffer flexure with a more damped "
+          "drive fits as well (in the fit their log-errors correlate at +0.94; "
+          "tools/identify_robot.py prints the ridge); a Hall calibration off by a few per cent "
+          "would read as a different kf too")
+
+#: The identified values (SI), as :data:`IDENTIFIED_DEVICE` holds them with their readings.
+IDENTIFIED: dict[str, float] = {"kf": 5.89, "bm": 2.11e-6, "tau_c": 3.93e-4}
+
+_IDENTIFIED_PARAMS = {
+    "kf": Parameter(
+        "kf", "effective stiffness of the cross flexure pivot, as the force loop sees it",
+        IDENTIFIED["kf"], "N*m/rad", IDENTIFIED["kf"] * 1e3, "N-mm/rad", source=_IDENT_SRC,
+        reading="the stiffness times the Hall sensor's calibration (85/4096 N per count): "
+                "18 % above the handout's 5000 N-mm/rad and 47 % above the paper's 4000; "
+                + _RIDGE),
+    "bm": Parameter(
+        "bm", "viscous damping of the drive at the rotor (motor side)", IDENTIFIED["bm"],
+        "N*m*s/rad", source=_IDENT_SRC,
+        reading="a third of DEVICE's calibrated 6.5e-6 (which was fitted to the published "
+                "bandwidths, not to a measured curve); 1 sigma about 28 % in the fit; " + _RIDGE),
+    "tau_c": Parameter(
+        "tau_c", "Coulomb friction of the drive, lumped at the rotor (motor side)",
+        IDENTIFIED["tau_c"], "N*m", source=_IDENT_SRC,
+        reading="set mostly by the gain lost at the lowest frequencies (0.4 to 0.7 dB at 0.5 Hz "
+                "in the logs); 1 sigma about 19 % in the fit; a stiction model could trade "
+                "against it"),
+}
+
+#: The virtual robot identified on the real robot's logs: :data:`DEVICE` with the flexure's
+#: effective stiffness and the drive's damping and friction identified from the two force
+#: sweeps (their ``source`` says so). The original presets run on it
+#: (:meth:`handson_lab.presets.Preset.robot`); Modules 1 to 3 keep :data:`DEVICE`.
+IDENTIFIED_DEVICE: ParameterSet = ParameterSet("HandsOn-SEA virtual device, identified", tuple(
+    _IDENTIFIED_PARAMS.get(p.symbol, p) for p in DEVICE.parameters))
 
 
 # -- Module 3's compliant cross-flexure pivot, as drawn and as built ---------------------------

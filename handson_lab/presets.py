@@ -76,9 +76,11 @@ class Preset:
     disturbance: Callable | None = field(default=None, repr=False)
 
     def robot(self, robot=None):
-        """``robot`` (by default a new :class:`~handson_lab.robot.Robot`) with this chain."""
+        """``robot`` with this chain; by default the robot identified on the real logs
+        (:data:`~handson_lab.device.IDENTIFIED_DEVICE`, handle clamped)."""
+        from .device import IDENTIFIED_DEVICE
         from .robot.virtual import Robot
-        robot = Robot() if robot is None else robot
+        robot = Robot(params=IDENTIFIED_DEVICE) if robot is None else robot
         if not isinstance(robot, Robot):
             raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
         return robot.replace(chain=self.chain)

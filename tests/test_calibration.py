@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from handson_lab.calibration import (
-    CALIBRATION_FREQUENCIES, FORCE_AMPLITUDES, PUBLISHED, reproduce_specs,
+    CALIBRATION_FREQUENCIES, FORCE_AMPLITUDES, PUBLISHED, predict_specs, reproduce_specs,
 )
 from handson_lab.controllers import LAB_VELOCITY_GAINS, lab_force_cascade
 from handson_lab.device import PAPER_DEVICE
@@ -48,3 +48,28 @@ def test_force_bandwidth_drop_comes_from_saturation_not_gains():
                             for a in FORCE_AMPLITUDES)
     np.testing.assert_allclose(lin_large.gains_db, lin_small.gains_db, atol=0.3)
     assert lin_large.bandwidth().hz > 1.3 * large.bandwidth().hz
+
+
+@pytest.fixture(scope="module")
+def predicted():
+    checks = predict_specs()
+    print()
+    for c in checks:
+        print(c)
+    return {c.name: c for c in checks}
+
+
+def test_identified_robot_reports_each_figure_as_fitted_or_predicted(predicted):
+    assert set(predicted) == set(PUBLISHED)
+    bases = {c.basis.split(":")[0] for c in predicted.values()}
+    assert bases <= {"fitted", "predicted", "by construction"}
+    assert predicted["small force bandwidth"].basis.startswith("fitted")
+    assert predicted["large force bandwidth"].basis.startswith("predicted")
+
+
+def test_identified_robot_predictions_within_25_percent(predicted):
+    # the misses are reported, not tuned away: 4 N bandwidth +21 %, velocity bandwidth -17 %
+    for c in predicted.values():
+        assert abs(c.error) <= 0.25, str(c)
+    # the large-force bandwidth lies below the small one: the speed (voltage) limit's doing
+    assert predicted["large force bandwidth"].virtual < 0.85 * predicted["small force bandwidth"].virtual

@@ -169,7 +169,8 @@ def force_bandwidth_sweep(amplitude: float, *, robot: Robot | None = None,
     amplitude : float
         A in N (1, 2 and 4 N in ``LAUNCH.m``).
     robot : Robot, optional
-        Parameters and switches; its ``chain`` is replaced by the preset's.
+        Parameters and switches; its ``chain`` is replaced by the preset's. By default the
+        robot identified on the real logs (:data:`~handson_lab.device.IDENTIFIED_DEVICE`).
     bias : float, optional
         N; -1.5*A by default, as in ``LAUNCH.m``.
     frequencies : sequence of float
