@@ -12,7 +12,9 @@ handle clamped, each computed independently of the others:
   noise alone, passed through the gain, makes the criterion's ripple.
 
 :func:`ripple_scan` measures the ripple along a list of gains: the curve behind the chatter
-gain (:meth:`RippleScan.plot`).
+gain (:meth:`RippleScan.plot`). ``criterion="oscillation"`` judges the physical output instead
+(:func:`oscillation_verdicts`: a sustained tone of the force above its sensor's step,
+:func:`sensor_quantum`); the linear limit includes the signal chain's filter and hold.
 
 >>> from handson_lab.robot import Clamped, Robot
 >>> round(force_loop_critical_gain(Robot(environment=Clamped()), LAB_FORCE_KI_RATIO).gain)  # V/N
@@ -30,17 +32,19 @@ import numpy as np
 from .._args import defaults, finite_array, positive
 from ..analysis import CriticalGain
 from ..controllers import LAB_FORCE_GAINS, PI
-from ..measure.verdict import RunVerdict, classify_trials, voltage_ripple
+from ..measure.verdict import (OSCILLATION_CRITERION, OscillationVerdict, RunVerdict,
+                               classify_trials, trace_oscillations, voltage_ripple)
 from ..models.environments import Clamped
 from ..robot.engine import simulate
 from ..robot.signals import flexure_scale
 from ..robot.virtual import Robot
-from .step import GainSearch, gain_search
+from .step import GainSearch, _limit_of, gain_search
 
 __all__ = ["ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_RATIO",
            "LAB_CHATTER_GAINS", "LAB_CHATTER_DURATION", "staggered_set_points",
            "lab_force_chatter_gain", "force_loop_critical_gain", "noise_chatter_gain",
-           "RippleScan", "ripple_scan"]
+           "RippleScan", "ripple_scan", "CRITERIA", "sensor_quantum", "oscillation_duration",
+           "oscillation_verdicts"]
 
 
 def _check_clamped(robot) -> None:
@@ -135,7 +139,7 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
                        measure: str = "force", reference: float | Sequence[float] = 1.0,
                        duration: float = 0.4,
                        refine: int = 12, seeds: Sequence[int] = (0,),
-                       **classify_kw) -> ChatterGain:
+                       criterion: str = "ripple", **classify_kw) -> ChatterGain:
     """Find, by experiment, the force-loop gain at which contact chatters (handle clamped).
 
     The lab's explicit force controller is a PI on the flexure's force estimate driving the
@@ -170,8 +174,15 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
         Gains added, per repeat, between the last stable gain and the limit.
     seeds : sequence of int
         Sensor-noise seeds, one per repeat.
+    criterion : {"ripple", "oscillation"}
+        ``"ripple"`` (default, Modules 2 and 3): :func:`~handson_lab.measure.classify_run` on
+        the voltage. ``"oscillation"``: :func:`oscillation_verdicts` on the flexure's true
+        force, judged against one step of its sensor (:func:`sensor_quantum`); the trials must
+        then be at least :func:`oscillation_duration` long.
     **classify_kw :
-        Passed to :func:`~handson_lab.measure.classify_run` (``chatter_rms``, ``window``, ...).
+        Passed to :func:`~handson_lab.measure.classify_run` (``chatter_rms``, ``window``, ...),
+        or with ``criterion="oscillation"`` to :func:`oscillation_verdicts` (``signals``,
+        ``quanta``, ``window``, ...).
 
     Returns
     -------
@@ -203,13 +214,21 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
         raise ValueError(f"reference must be nonzero and finite, got {reference!r}")
     refs = tuple(float(x) for x in np.broadcast_to(refs, (len(seeds),)))
 
+    criterion = _criterion(criterion)
+    if criterion == "oscillation":
+        _check_duration(robot, duration, classify_kw)
+
     def make(k):
         return PI(k, ki_ratio * k, measure)
 
     searches = []
     for s, ref in zip(seeds, refs):
-        gl = gain_search(robot, make, kp_grid, reference=ref, duration=duration,
-                         refine=refine, seed=int(s), **classify_kw)
+        if criterion == "oscillation":
+            gl = _oscillation_search(robot, make, kp_grid, reference=ref, duration=duration,
+                                     refine=refine, seed=int(s), **classify_kw)
+        else:
+            gl = gain_search(robot, make, kp_grid, reference=ref, duration=duration,
+                             refine=refine, seed=int(s), **classify_kw)
         if not math.isfinite(gl.limit):
             raise ValueError(f"no gain up to {gl.gains[-1]:.4g} chattered (seed {s}); "
                              "extend kp_grid upwards")
@@ -256,37 +275,77 @@ def lab_force_chatter_gain(robot: Robot, set_points, *, kp_grid=LAB_CHATTER_GAIN
                               reference=set_points, seeds=range(set_points.size), **kwargs)
 
 
-def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str) -> np.ndarray:
-    """Closed-loop transition matrix of the linear sampled-data PI loop on the flexure reading.
+def _chain_of(robot: Robot):
+    """The robot's signal chain, or None for a robot without one (or with none of it on)."""
+    return robot.chain if getattr(getattr(robot, "chain", None), "active", False) else None
 
-    State ``[x, I, u_prev]``: the plant's state (ZOH-exact discretization), the integrator of
-    the error (only if ``ki_ratio > 0``) and, with the computation delay on, the voltage
-    computed one sample earlier.
+
+def _hold_samples(robot: Robot) -> int:
+    """Samples per hold of the force reading (1 without the signal chain's 1 kHz hold)."""
+    chain = _chain_of(robot)
+    return max(1, int(round(chain.hold / robot.sample_time))) if chain and chain.hold else 1
+
+
+def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str) -> np.ndarray:
+    """Transition matrix of the linear sampled-data PI loop on the flexure reading, over one
+    hold period of the reading (one sample without the signal chain's hold).
+
+    State ``[x, I, u_prev, f, h]``: the plant's state (ZOH-exact discretization), the
+    integrator of the error (if ``ki_ratio > 0``), the voltage computed one sample earlier
+    (with the computation delay), the chain's force filter's output ``f`` (the reading through
+    b/(z - a), every sample) and the reading ``h`` the chain's hold keeps. With the hold, the
+    matrix is the product over one period: the sample that takes a new reading, then the
+    samples that reuse it. Quantization, dead zone and auto-zero are left out (not linear).
     """
     plant = robot.plant
     Ad, Bd = robot.discrete
     ts = robot.sample_time
     c = flexure_scale(robot.params, measure) * plant.c_deflection   # reading = c @ x
     b = Bd[:, 0]                                                        # volts in
+    chain = _chain_of(robot)
+    filt = chain is not None and bool(chain.force_filter)
+    n_hold = _hold_samples(robot)
     nx = Ad.shape[0]
     ni = 1 if ki_ratio > 0 else 0
     delay = robot.nonideal.computation_delay
-    n = nx + ni + (1 if delay else 0)
-    u = np.zeros(n)                       # u = kp*(0 - c x) + ki*I
-    u[:nx] = -kp * c
-    if ni:
-        u[nx] = ki_ratio * kp
-    M = np.zeros((n, n))
-    M[:nx, :nx] = Ad
-    if delay:
-        M[:nx, n - 1] = b
-        M[n - 1, :] = u
+    iI, iu = nx, nx + ni
+    i_f = iu + (1 if delay else 0)
+    i_h = i_f + (1 if filt else 0)
+    n = i_h + (1 if n_hold > 1 else 0)
+    src = np.zeros(n)                     # the reading a new sample takes
+    if filt:
+        src[i_f] = 1.0
     else:
-        M[:nx, :] += np.outer(b, u)
-    if ni:
-        M[nx, :nx] -= ts * c              # I[k+1] = I[k] + ts*(0 - c x)
-        M[nx, nx] += 1.0
-    return M
+        src[:nx] = c
+
+    def step(v: np.ndarray) -> np.ndarray:
+        """One sample with the loop reading ``v @ z``."""
+        u = -kp * v                       # u = kp*(0 - reading) + ki*I
+        if ni:
+            u[iI] += ki_ratio * kp
+        M = np.zeros((n, n))
+        M[:nx, :nx] = Ad
+        if delay:
+            M[:nx, iu] += b
+            M[iu, :] = u
+        else:
+            M[:nx, :] += np.outer(b, u)
+        if ni:
+            M[iI, :] -= ts * v            # I[k+1] = I[k] + ts*(0 - reading)
+            M[iI, iI] += 1.0
+        if filt:
+            fa, fb = robot.velocity_filter()          # the same b/(z - a) at this sample time
+            M[i_f, i_f] = fa
+            M[i_f, :nx] += fb * c
+        if n_hold > 1:
+            M[i_h, :] = v                 # the reading held for the next sample
+        return M
+
+    if n_hold == 1:
+        return step(src)
+    keep = np.zeros(n)
+    keep[i_h] = 1.0
+    return np.linalg.matrix_power(step(keep), n_hold - 1) @ step(src)
 
 
 def force_loop_critical_gain(robot: Robot, ki_ratio: float = 10.0, *, measure: str = "force",
@@ -297,16 +356,22 @@ def force_loop_critical_gain(robot: Robot, ki_ratio: float = 10.0, *, measure: s
     quantization, noise, friction): the robot's linear plant discretized exactly for the
     amplifier's zero-order hold, the PI's forward-Euler integrator and, if the robot has it,
     the one-sample computation delay. Whether the drive train's mode and the inductance are
-    modelled follows ``robot.nonideal`` (as in the simulation). The limit is the smallest
-    proportional gain at which an eigenvalue of the closed loop's transition matrix reaches
-    the unit circle (scanned on a log grid over ``gain_range``, then solved to 1e-9).
+    modelled follows ``robot.nonideal`` (as in the simulation). With the original signal chain
+    (``robot.chain``, :class:`~handson_lab.robot.SignalChain`), its linear parts are in the
+    loop too: the force filter 0.004988/(z - 0.995) on the reading and the 1 kHz hold of the
+    reading (the loop is then periodic: its transition matrix is taken over one hold period);
+    the dead zone, the counts and the auto-zero are not linear and are left out. The limit is
+    the smallest proportional gain at which an eigenvalue of the closed loop's transition
+    matrix reaches the unit circle (scanned on a log grid over ``gain_range``, then solved to
+    1e-9).
 
     Returns
     -------
     handson_lab.analysis.CriticalGain
         ``gain`` in V per unit of the reading (V/N for force; ``inf`` if stable over the whole
         range); ``omega`` the frequency (rad/s) of the oscillation that then grows (the angle
-        of the critical eigenvalue over the sample time).
+        of the critical eigenvalue over the sample time, or over the hold period with the
+        chain's hold: then known only up to multiples of 2*pi/hold).
 
     See Also
     --------
@@ -339,7 +404,7 @@ def force_loop_critical_gain(robot: Robot, ki_ratio: float = 10.0, *, measure: s
     ev = np.linalg.eigvals(_flexure_loop_matrix(robot, gain * (1 + 1e-9), ki_ratio, measure))
     z = ev[np.argmax(np.abs(ev))]
     return CriticalGain(float(gain),
-                                      float(abs(np.angle(z)) / robot.sample_time))
+                        float(abs(np.angle(z)) / (robot.sample_time * _hold_samples(robot))))
 
 
 def noise_chatter_gain(robot: Robot, *, measure: str = "force", chatter_rms: float = 1.0
@@ -418,12 +483,15 @@ class RippleScan:
 
 def ripple_scan(robot: Robot, gains, ki_ratio: float = 10.0, *, measure: str = "force",
                 reference: float = 1.0, duration: float = 0.4, seed: int | None = 0,
-                window: float = 0.1, block: float = 0.005, **classify_kw) -> RippleScan:
+                window: float = 0.1, block: float = 0.005, criterion: str = "ripple",
+                **classify_kw) -> RippleScan:
     """Run the loop of :func:`force_chatter_gain` once per gain (one batch) and measure the
     voltage ripple that its chatter verdict judges: the curve behind the chatter gain.
 
     Parameters are those of :func:`force_chatter_gain` (one ``seed``), plus
-    :func:`~handson_lab.measure.classify_run`'s ``window`` and ``block``.
+    :func:`~handson_lab.measure.classify_run`'s ``window`` and ``block`` (of the ripple). With
+    ``criterion="oscillation"`` the verdicts are :func:`oscillation_verdicts`' (``classify_kw``
+    go to it), and the ripple is still measured.
     """
     _check_clamped(robot)
     ki_ratio = _ki_ratio(ki_ratio)
@@ -431,14 +499,122 @@ def ripple_scan(robot: Robot, gains, ki_ratio: float = 10.0, *, measure: str = "
     g = np.sort(finite_array(gains, "gains"))
     if g.size == 0 or np.any(g <= 0):
         raise ValueError("gains must be positive numbers")
+    criterion = _criterion(criterion)
+    if criterion == "oscillation":
+        _check_duration(robot, duration, classify_kw)
     tr = simulate(robot, PI(g, ki_ratio * g, measure), float(reference), duration, seed=seed)
     ripple = voltage_ripple(tr.t, tr.voltage, window=window, block=block)
     ripple = np.where(tr.diverged, np.nan, ripple)
-    verdicts = classify_trials(tr.t, tr.command, tr.voltage, tr.diverged_at,
-                               v_max=robot.params.v_max, window=window, block=block,
-                               **classify_kw)
+    if criterion == "oscillation":
+        verdicts = oscillation_verdicts(robot, tr, **classify_kw)
+    else:
+        verdicts = classify_trials(tr.t, tr.command, tr.voltage, tr.diverged_at,
+                                   v_max=robot.params.v_max, window=window, block=block,
+                                   **classify_kw)
     return RippleScan(g, ripple, verdicts, flexure_scale(robot.params, measure))
 
 
 #: Seconds per trial of :func:`force_chatter_gain` and so of :func:`lab_force_chatter_gain`.
 LAB_CHATTER_DURATION = defaults(force_chatter_gain, "duration")["duration"]
+
+
+# -------------------------------------------------------------------------------------------
+# The oscillation criterion on the virtual robot
+# -------------------------------------------------------------------------------------------
+#: The verdicts a chatter search can run on: the voltage ripple of Modules 2 and 3
+#: (:func:`~handson_lab.measure.classify_run`) or an oscillation of the physical output
+#: (:func:`~handson_lab.measure.oscillation_verdict`).
+CRITERIA = ("ripple", "oscillation")
+
+_ANGLES = {"theta_a": 1, "theta_a_meas": 1, "theta_p": 0, "theta_h": 0}
+
+
+def _criterion(criterion) -> str:
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+    return criterion
+
+
+def sensor_quantum(robot: Robot, signal: str = "force") -> float:
+    """One step of the sensor that reads ``signal``, in the signal's unit: the noise scale
+    :func:`~handson_lab.measure.oscillation_verdict` judges a tone against.
+
+    - ``"force"``, ``"force_meas"`` (N): one Hall ADC count, 85/4096 N, when the robot's
+      signal chain reads the Hall sensor in counts (``robot.chain.hall_counts``, as built:
+      original-lab.md, "hall2Force"); otherwise one step of the plain robot's force reading,
+      the paper's 0.05 N resolution (device-facts.md; :attr:`Robot.force_step`);
+    - ``"theta_a"``, ``"theta_a_meas"`` (rad, motor): one encoder count, 2*pi/64;
+    - ``"theta_p"``, ``"theta_h"`` (rad, pulley side): that count over the total ratio N.
+
+    Whether the quantization is switched on does not matter: this is the sensor's figure.
+    """
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
+    if signal in ("force", "force_meas"):
+        chain = _chain_of(robot)
+        if chain is not None and chain.hall_counts:
+            from ..robot.chain import HALL_COUNT
+            return float(HALL_COUNT)
+        return float(robot.force_step)
+    if signal in _ANGLES:
+        return float(robot.encoder_step / (1.0 if _ANGLES[signal] else robot.N))
+    raise ValueError(f"signal must be 'force', 'force_meas' or one of {tuple(_ANGLES)} (a "
+                     f"physical output with a sensor step), got {signal!r}")
+
+
+def oscillation_duration(robot: Robot, *, settle: float = 0.5, **criterion) -> float:
+    """Seconds a trial needs for the oscillation criterion: the loop's enable time (0.2 s as
+    built, ``robot.chain.enable_at``), ``settle`` s for the transient, then the
+    ``windows * window`` seconds :func:`~handson_lab.measure.oscillation_verdict` judges
+    (``criterion`` as its keywords; its defaults otherwise)."""
+    c = {**OSCILLATION_CRITERION, **criterion}
+    chain = _chain_of(robot)
+    enable = float(chain.enable_at) if chain is not None else 0.0
+    return enable + positive(settle, "settle") + positive(c["window"], "window") * c["windows"]
+
+
+def _check_duration(robot: Robot, duration: float, criterion: dict) -> None:
+    if not positive(duration, "duration") >= oscillation_duration(robot, settle=0.1, **criterion):
+        raise ValueError(f"duration ({duration:g} s) is too short for the oscillation criterion; "
+                         f"give at least oscillation_duration(robot) = "
+                         f"{oscillation_duration(robot, **criterion):.3g} s")
+
+
+def oscillation_verdicts(robot: Robot, trace, *, signals: Sequence[str] = ("force",),
+                         **criterion) -> list[OscillationVerdict]:
+    """:func:`~handson_lab.measure.oscillation_verdict` on a trace of ``robot``, one verdict
+    per trial, each signal judged against its sensor's step (:func:`sensor_quantum`).
+
+    With several ``signals`` (e.g. ``("force", "theta_a")``: the flexure's force and the
+    motor's angle), a trial oscillates if any of them does; its verdict is then that signal's
+    (the first that is not stable), else the first signal's.
+    """
+    if not tuple(signals):
+        raise ValueError("signals must name at least one physical output")
+    per = [trace_oscillations(trace, sig, quantum=sensor_quantum(robot, sig), **criterion)
+           for sig in signals]
+    return [next((v for v in trial if v.unstable), trial[0]) for trial in zip(*per)]
+
+
+def _oscillation_search(robot: Robot, make_controller, gains, *, reference: float,
+                        duration: float, refine: int, seed: int | None,
+                        **criterion) -> GainSearch:
+    """:func:`~.step.gain_search` with :func:`oscillation_verdicts` as the verdict."""
+    g = np.sort(finite_array(gains, "gains"))
+    if g.size == 0 or np.any(g <= 0) or not (isinstance(refine, (int, np.integer))
+                                             and refine >= 0):
+        raise ValueError(f"gains must be positive numbers and refine an integer >= 0, got "
+                         f"{gains!r} and {refine!r}")
+
+    def run(gs):
+        return oscillation_verdicts(robot, simulate(robot, make_controller(gs), reference,
+                                                    duration, n=gs.size, seed=seed), **criterion)
+
+    verdicts = run(g)
+    limit, last = _limit_of(g, verdicts)
+    if refine and math.isfinite(limit) and math.isfinite(last):
+        gr = np.geomspace(last, limit, refine + 2)[1:-1]
+        order = np.argsort(np.concatenate([g, gr]), kind="stable")
+        g, verdicts = np.concatenate([g, gr])[order], [(verdicts + run(gr))[k] for k in order]
+        limit, last = _limit_of(g, verdicts)
+    return GainSearch(g, verdicts, limit, last)

@@ -1,14 +1,37 @@
-"""Verdicts on a run from its logged voltage: stable, chattering, saturated or diverged.
+"""Verdicts on a run: from its voltage (chatter) or from its physical output (oscillation).
 
-The criterion (:func:`classify_run`) is the course pack's stated one: a practical limit, as the
-original lab's "raise the gain until chatter is observed". :func:`voltage_ripple` is the number
-it judges; :data:`CHATTER_CRITERION` its thresholds, for prose that quotes them.
+Two criteria, for two questions:
+
+- :func:`classify_run` (stable, chattering, saturated or diverged) judges the logged *voltage*:
+  the course pack's practical limit of Modules 1 to 3, as the original lab's "raise the gain
+  until chatter is observed". :func:`voltage_ripple` is the number it judges;
+  :data:`CHATTER_CRITERION` its thresholds, for prose that quotes them. Amplified sensor noise
+  sets it off far below a loop's dynamic limit, and it hardly sees an oscillation slower than
+  about 50 Hz.
+- :func:`oscillation_verdict` (stable, oscillating or diverged) judges the *physical output*
+  (the flexure's force, a motor or handle angle): a run oscillates when its output holds a
+  tone that stands above the sensor's resolution, above the broadband floor around it, and in
+  every one of the last few windows, at one frequency, without dying away.
+  :func:`trace_oscillations` applies it to each trial of a
+  :class:`~handson_lab.robot.Trace`; :data:`OSCILLATION_CRITERION` holds its thresholds.
 
 >>> import numpy as np
 >>> t = np.arange(4000) * 1e-4
 >>> classify_run(t, 2.0 * np.sign(np.sin(2 * np.pi * 500 * t))).status    # a 2 V buzz
 'chattering'
 >>> classify_run(t, np.full(t.size, 3.0)).status
+'stable'
+
+A 20 Hz tone of 0.1 N, and white noise of three Hall counts (85/4096 N each), judged against
+that count:
+
+>>> t = np.arange(20000) * 1e-4                 # 2 s at 10 kHz
+>>> count = 85 / 4096
+>>> v = oscillation_verdict(t, -1.5 + 0.1 * np.sin(2 * np.pi * 20 * t), quantum=count)
+>>> v.status, round(v.frequency, 1), round(v.amplitude, 3)
+('oscillating', 20.0, 0.1)
+>>> noise = np.random.default_rng(0).normal(0.0, 3 * count, t.size)
+>>> oscillation_verdict(t, noise, quantum=count).status
 'stable'
 """
 
@@ -22,7 +45,9 @@ import numpy as np
 
 from .._args import defaults, finite_array, positive
 
-__all__ = ["RunVerdict", "classify_run", "classify_trials", "voltage_ripple", "CHATTER_CRITERION"]
+__all__ = ["RunVerdict", "classify_run", "classify_trials", "voltage_ripple", "CHATTER_CRITERION",
+           "OscillationVerdict", "oscillation_verdict", "trace_oscillations",
+           "OSCILLATION_CRITERION"]
 
 
 @dataclass(frozen=True)
@@ -228,3 +253,314 @@ def classify_trials(t, command, voltage, diverged_at, *, v_max: float = 24.0,
 #: pack's choices (see :func:`classify_run`), not measured facts of the device.
 CHATTER_CRITERION = MappingProxyType(defaults(classify_run, "window", "block", "chatter_rms",
                                               "saturated_fraction"))
+
+
+# -------------------------------------------------------------------------------------------
+# The oscillation verdict: on the physical output, a sustained tone against broadband noise
+# -------------------------------------------------------------------------------------------
+_PAD = 8          # zero-padding of each window's FFT: the peak's frequency to 1/8 of a bin
+_LOBE = 2.5       # bins each side of a peak left out of its floor (Hann's main lobe is +-2)
+_REACH = 16       # bins each side of a peak, at least, over which its floor is taken
+_CANDIDATES = 20  # the brightest local maxima of a window examined for a tone
+
+
+@dataclass(frozen=True)
+class OscillationVerdict(RunVerdict):
+    """Whether a run's physical output oscillates: :func:`oscillation_verdict`'s answer.
+
+    A :class:`RunVerdict` (``status``, ``time``, ``detail``, ``unstable``), with the numbers
+    behind it.
+
+    Attributes
+    ----------
+    status : str
+        ``"stable"``, ``"oscillating"`` or ``"diverged"`` (also as :attr:`verdict`).
+    time : float
+        s: for an oscillation, the start of the first window of the run of windows, counted
+        back from the end, in which the tone held (its onset, to one window); for a diverged
+        run, when it diverged; ``inf`` for a stable run.
+    detail : str
+        The reason, in words (also as :attr:`reason`).
+    frequency : float
+        Hz: the dominant tone of the last window (``nan`` if diverged).
+    amplitude : float
+        Its peak amplitude in the signal's unit (N for a force).
+    tonality : float
+        The tone's power over the median power of the spectrum around it (its broadband
+        floor), in the last window: a ratio of powers (10*log10 of it in dB).
+    persistence : int
+        Windows, counted back from the end, in which the tone held: above the amplitude
+        threshold, tonal, and at the last window's frequency.
+    trend : float
+        The tone's amplitude at the last judged window over that at the first, from a fit of
+        the log-amplitude over the judged windows (below 1: dying away; ``nan`` unless the tone
+        persisted).
+    threshold : float
+        The amplitude a tone needed (signal unit): ``quanta * quantum``.
+    per_window : tuple of tuple
+        Per window, oldest first: ``(start s, frequency Hz, amplitude, tonality)``.
+    """
+
+    frequency: float = math.nan
+    amplitude: float = 0.0
+    tonality: float = 0.0
+    persistence: int = 0
+    trend: float = math.nan
+    threshold: float = 0.0
+    per_window: tuple = ()
+
+    @property
+    def verdict(self) -> str:
+        """The status word: ``"stable"``, ``"oscillating"`` or ``"diverged"``."""
+        return self.status
+
+    @property
+    def reason(self) -> str:
+        """The reason, in words (:attr:`detail`)."""
+        return self.detail
+
+
+def _tonality(power: np.ndarray, j0: float, peak: float) -> float:
+    """A peak's power over its floor: the larger of the median powers of the bins below and
+    above it (an octave or at least _REACH bins each way, its main lobe left out), so that
+    neither a sloping floor nor the leakage of a slow motion passes for a tone."""
+    nb = power.size
+    lo = np.arange(max(1, int(min(j0 / 2, j0 - _REACH))), int(math.ceil(j0 - _LOBE)))
+    hi = np.arange(int(j0 + _LOBE) + 1, min(nb, int(math.ceil(max(2 * j0, j0 + _REACH))) + 1))
+    floor = max(float(np.median(power[side])) for side in (lo, hi) if side.size)
+    p = peak ** 2
+    return p / floor if floor > 0 else (math.inf if p > 0 else 0.0)
+
+
+def _window_tones(y: np.ndarray, n: int, j_lo: int, dt: float, threshold: float,
+                  tonality: float):
+    """The tone of each row of ``y`` (windows of ``n`` samples), from native bin ``j_lo`` up:
+    frequency (Hz), peak amplitude and tonality. The tone is the brightest local maximum that
+    is both above ``threshold`` and tonal; failing that, the brightest one."""
+    x = np.arange(n) - (n - 1) / 2.0
+    yc = y - y.mean(axis=1, keepdims=True)
+    yc = yc - np.outer(yc @ x / (x @ x), x)                 # remove each window's linear trend
+    w = np.hanning(n)
+    amp = 2.0 * np.abs(np.fft.rfft(yc * w, _PAD * n, axis=1)) / w.sum()   # a sine's amplitude
+    power = amp[:, ::_PAD] ** 2                            # the native DFT bins
+    top = amp.shape[1] - 2
+    out = np.zeros((y.shape[0], 3))
+    for i, a in enumerate(amp):
+        band = a[j_lo * _PAD: top + 1]
+        k = j_lo * _PAD + np.flatnonzero((band >= a[j_lo * _PAD - 1: top])
+                                         & (band > a[j_lo * _PAD + 1: top + 2]))
+        if k.size == 0:                                    # nothing moves: no peak at all
+            out[i] = (j_lo / (n * dt), 0.0, 0.0)
+            continue
+        k = k[np.argsort(a[k])[::-1][:_CANDIDATES]]
+        tones = [(float(kk) / (_PAD * n * dt), float(a[kk]), _tonality(power[i], kk / _PAD,
+                                                                        float(a[kk])))
+                 for kk in k]
+        out[i] = next((c for c in tones if c[1] >= threshold and c[2] >= tonality), tones[0])
+    return out[:, 0], out[:, 1], out[:, 2]
+
+
+def oscillation_verdict(t, y, *, quantum: float, quanta: float = 2.0, window: float = 0.5,
+                        windows: int = 3, tonality: float = 100.0, drift: float = 0.1,
+                        decay: float = 0.5, min_cycles: float = 5.0,
+                        diverged_at: float = math.inf) -> OscillationVerdict:
+    """Whether a run's physical output oscillates, as opposed to carrying broadband noise.
+
+    The end of the record is cut into windows of ``window`` seconds. In each, the linear trend
+    is removed and the spectrum taken (Hann window, zero-padded eightfold) between
+    ``min_cycles`` cycles per window and Nyquist; each peak has an amplitude (that of the sine
+    it would be) and a **tonality**: its power over its broadband floor, the larger of the
+    median powers of the bins below and of the bins above it (an octave, or at least 16 bins,
+    each way; its main lobe left out), so that neither a sloping floor nor the leakage of a
+    slow motion passes for a tone. The window's tone is the brightest peak that passes 1. and
+    2. below (else the brightest peak). The run **oscillates** when, in each of the last
+    ``windows`` windows:
+
+    1. the tone's amplitude is at least ``quanta`` steps of the sensor (``quantum``): a motion
+       the sensor resolves, not a flicker of its last count. The step is a sourced figure of
+       the signal's sensor: for the handle force, one Hall ADC count, 85/4096 N = 0.021 N as
+       built (original-lab.md, "hall2Force"), or the paper's 0.05 N force resolution
+       (device-facts.md) on the plain robot; for the motor angle, one encoder count
+       (2*pi/64 rad);
+    2. it is **tonal**: ``tonality`` or more (100 = 20 dB). For white noise the native bins'
+       powers are exponentially distributed with median ln 2 times their mean, so a bin
+       passes 100 times the median (69 times the mean) with probability e^-69; even with the
+       floor's estimate from a few tens of bins at half its value, that stays below 1e-12
+       per window of thousands of bins: noise, however large, is not a tone;
+    3. it **persists**: the same frequency in every window (within ``drift`` of the last
+       window's, or two bins), and it is **not dying away**: the fitted amplitude at the last
+       judged window is at least ``decay`` times that at the first (a ring-down is not an
+       oscillation).
+
+    Otherwise the run is **stable**, and the reason says which condition failed. A trial
+    stopped by the simulation (``diverged_at`` finite) is **diverged**.
+
+    Judge a run that holds a constant (or slowly moving) reference, after its transient: a
+    driven sine is a tone too.
+
+    Parameters
+    ----------
+    t : array_like
+        Sample times (s), uniformly spaced, 1-D.
+    y : array_like
+        The physical output, like ``t`` (the flexure force in N, an angle in rad, ...).
+    quantum : float
+        One step of that signal's sensor, in its unit (see 1. above).
+    quanta : float
+        The amplitude threshold in steps (peak amplitude; 2 steps is a swing of 4 counts).
+    window : float
+        Seconds per window: the frequency resolution is 1/window, the slowest tone judged
+        ``min_cycles / window`` (10 Hz at the defaults; 1 s windows judge tones from 5 Hz).
+    windows : int
+        Windows, at the end of the record, the tone must hold in (>= 2).
+    tonality : float
+        Power ratio over the floor (> 1).
+    drift : float
+        Relative frequency change allowed between windows, in (0, 1).
+    decay : float
+        Smallest ratio of last to first amplitude that is not dying away, in (0, 1].
+    min_cycles : float
+        Cycles per window of the slowest tone judged (>= 4.5: a tone needs floor below it).
+    diverged_at : float
+        From :attr:`handson_lab.robot.Trace.diverged_at` (``inf`` if not diverged).
+
+    Returns
+    -------
+    OscillationVerdict
+
+    Raises
+    ------
+    ValueError
+        If an argument is malformed, or the record is shorter than ``windows * window``.
+
+    See Also
+    --------
+    trace_oscillations : this for every trial of a trace.
+    classify_run : the voltage-ripple (chatter) criterion of Modules 1 to 3.
+    handson_lab.experiments.force_loop_critical_gain : the limit a linear model predicts.
+    """
+    t = finite_array(t, "t")
+    try:
+        y = np.asarray(y, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("y must be an array of numbers") from None
+    if y.shape != t.shape:
+        raise ValueError(f"y must be shaped like t {t.shape}, got {y.shape}")
+    quantum = positive(quantum, "quantum")
+    quanta = positive(quanta, "quanta")
+    window = positive(window, "window")
+    if not (isinstance(windows, (int, np.integer)) and windows >= 2):
+        raise ValueError(f"windows must be an integer >= 2, got {windows!r}")
+    if not (isinstance(tonality, (int, float, np.integer, np.floating)) and tonality > 1
+            and math.isfinite(tonality)):
+        raise ValueError(f"tonality must be a power ratio > 1, got {tonality!r}")
+    if not (isinstance(drift, (int, float, np.integer, np.floating)) and 0 < drift < 1):
+        raise ValueError(f"drift must be in (0, 1), got {drift!r}")
+    if not (isinstance(decay, (int, float, np.integer, np.floating)) and 0 < decay <= 1):
+        raise ValueError(f"decay must be in (0, 1], got {decay!r}")
+    if not (isinstance(min_cycles, (int, float, np.integer, np.floating))
+            and math.isfinite(min_cycles) and min_cycles >= _LOBE + 2):
+        raise ValueError(f"min_cycles must be a number >= {_LOBE + 2:g} (a tone needs bins of "
+                         f"floor below it), got {min_cycles!r}")
+    threshold = quanta * quantum
+    if math.isfinite(diverged_at):
+        return OscillationVerdict("diverged", float(diverged_at),
+                                  f"a state left its physical bounds at t = {diverged_at:.4f} s",
+                                  threshold=threshold)
+    if not np.all(np.isfinite(y)):
+        raise ValueError("y has non-finite values")
+    if t.size < 2:
+        raise ValueError("t must hold at least 2 samples")
+    dt = float(t[1] - t[0])
+    if not (dt > 0 and np.allclose(np.diff(t), dt, rtol=1e-6, atol=0.0)):
+        raise ValueError("t must be uniformly spaced and increasing")
+    n = int(round(window / dt))
+    j_lo = int(math.ceil(min_cycles))
+    if n // 2 - j_lo < 4 * _REACH:
+        raise ValueError(f"window ({window:g} s) must hold at least "
+                         f"{2 * (j_lo + 4 * _REACH)} samples of {dt:g} s")
+    count = t.size // n
+    if count < windows:
+        raise ValueError(f"the record ({t.size * dt:.4g} s) is shorter than the {windows} "
+                         f"windows of {window:g} s judged; simulate longer or shorten window")
+    start = t.size - count * n
+    freq, amp, ton = _window_tones(y[start:].reshape(count, n), n, j_lo, dt, threshold,
+                                   tonality)
+    starts = t[start::n][:count]
+    per_window = tuple((float(s), float(f), float(a), float(g))
+                       for s, f, a, g in zip(starts, freq, amp, ton))
+    f_last, a_last, g_last = float(freq[-1]), float(amp[-1]), float(ton[-1])
+    tol = max(drift * f_last, 2.0 / (n * dt))
+    holds = (amp >= threshold) & (ton >= tonality) & (np.abs(freq - f_last) <= tol)
+    persistence = int(np.argmin(holds[::-1])) if not holds.all() else count
+    span = (windows - 1) * n * dt
+    unit = f"{quanta:g} steps of {quantum:.4g}"
+    db = 10 * math.log10(g_last) if 0 < g_last < math.inf else (math.inf if g_last else -math.inf)
+    tone = f"{a_last:.3g} at {f_last:.1f} Hz"
+    figures = dict(frequency=f_last, amplitude=a_last, tonality=g_last,
+                   persistence=persistence, threshold=threshold, per_window=per_window)
+    if a_last < threshold:
+        return OscillationVerdict(
+            "stable", math.inf, f"no tone of {threshold:.3g} ({unit}) or more: the strongest "
+            f"peak is {tone}", **figures)
+    if g_last < tonality:
+        return OscillationVerdict(
+            "stable", math.inf, f"broadband, not a tone: the strongest peak ({tone}) stands "
+            f"{db:.1f} dB over the floor around it (< {10 * math.log10(tonality):.0f} dB)",
+            **figures)
+    if persistence < windows:
+        return OscillationVerdict(
+            "stable", math.inf, f"not persistent: a tone of {tone} held in the last "
+            f"{persistence} of the {windows} windows of {window:g} s judged", **figures)
+    k = np.arange(windows, dtype=float)
+    slope = np.polyfit(k, np.log(amp[-windows:]), 1)[0]
+    trend = float(np.exp(slope * (windows - 1)))
+    figures["trend"] = trend
+    if trend < decay:
+        return OscillationVerdict(
+            "stable", math.inf, f"dying away: a tone of {tone} fell to {trend:.2f} of its "
+            f"amplitude over {span:.3g} s (< {decay:g})", **figures)
+    return OscillationVerdict(
+        "oscillating", float(starts[count - persistence]),
+        f"a sustained tone of {tone} ({a_last / quantum:.1f} steps of {quantum:.4g}), "
+        f"{db:.1f} dB over its floor, in each of the last {persistence} windows of "
+        f"{window:g} s; amplitude ratio {trend:.2f} over {span:.3g} s", **figures)
+
+
+def trace_oscillations(trace, signal: str = "force", *, quantum: float,
+                       **criterion) -> list[OscillationVerdict]:
+    """:func:`oscillation_verdict` for every trial of a trace.
+
+    Parameters
+    ----------
+    trace : handson_lab.robot.Trace
+        What a run logged (anything with ``t``, ``signal(name)`` and ``diverged_at``).
+    signal : str
+        The physical output judged: ``"force"`` (the flexure's true force, N; default),
+        ``"theta_a"`` (rad, motor), ``"theta_p"`` (rad, pulley), or a measured signal.
+    quantum : float
+        One step of that signal's sensor, in its unit
+        (:func:`handson_lab.experiments.sensor_quantum` reads it off a robot).
+    **criterion :
+        The other keywords of :func:`oscillation_verdict`.
+
+    Returns
+    -------
+    list of OscillationVerdict
+        One per trial.
+    """
+    y = np.atleast_2d(np.asarray(trace.signal(signal), dtype=float))
+    diverged_at = np.broadcast_to(np.atleast_1d(trace.diverged_at), (y.shape[0],))
+    return [oscillation_verdict(trace.t, y[b], quantum=quantum, diverged_at=float(diverged_at[b]),
+                                **criterion) for b in range(y.shape[0])]
+
+
+#: :func:`oscillation_verdict`'s thresholds, read from its defaults: ``quanta`` (the tone's
+#: amplitude in sensor steps), ``window`` (s) and ``windows`` (how many, at the end, it must
+#: hold in), ``tonality`` (power over the floor around the peak), ``drift`` (relative frequency
+#: change allowed), ``decay`` (smallest last/first amplitude ratio) and ``min_cycles`` (cycles
+#: per window of the slowest tone). The step itself is the sensor's sourced figure, an
+#: argument.
+OSCILLATION_CRITERION = MappingProxyType(defaults(
+    oscillation_verdict, "quanta", "window", "windows", "tonality", "drift", "decay",
+    "min_cycles"))
