@@ -5,6 +5,7 @@ import pytest
 from handson_lab import experiments, measure
 from handson_lab.experiments import LAB_CHATTER_DURATION
 from handson_lab.measure import CHATTER_CRITERION, classify_run
+from handson_lab.measure.verdict import oscillation_verdict
 
 
 def test_criterion_values_are_the_stated_ones():
@@ -32,3 +33,22 @@ def test_block_sets_what_counts_as_fast():
     fast = 2.0 * np.sqrt(2) * np.sin(2 * np.pi * f_block * 10 * t)
     assert measure.voltage_ripple(t, slow) < 0.5
     assert measure.voltage_ripple(t, fast) == pytest.approx(2.0, rel=0.02)
+
+
+def test_ripple_blocks_miss_a_slow_oscillation_that_the_oscillation_verdict_catches():
+    """The blind spot the oscillation verdict was added for (issue 9, item 7): a 20 Hz swing of
+    the voltage by +-4 V leaves only 0.51 V RMS about each 5 ms block's mean (a block spans
+    phi = 2*pi*20*0.005 rad of it: RMS = A/sqrt(2) * sqrt(1 - sinc^2(phi/2))), so classify_run
+    calls it stable; the force it drives, judged by measure.oscillation_verdict against one
+    Hall count, oscillates."""
+    t = np.arange(0, 2.0, 1e-4)
+    a, f = 4.0, 20.0
+    swing = a * np.sin(2 * np.pi * f * t)
+    half = np.pi * f * CHATTER_CRITERION["block"]
+    expected = a / np.sqrt(2) * np.sqrt(1 - (np.sin(half) / half) ** 2)
+    assert measure.voltage_ripple(t, 3.0 + swing) == pytest.approx(expected, rel=0.01)
+    assert expected < 0.6 * CHATTER_CRITERION["chatter_rms"]
+    assert classify_run(t, 3.0 + swing).status == "stable"
+    count = 85 / 4096                                    # N per Hall count (original-lab.md)
+    force = -1.5 + 0.1 * np.sin(2 * np.pi * 20 * t - 1.0)
+    assert oscillation_verdict(t, force, quantum=count).status == "oscillating"
