@@ -108,7 +108,8 @@ def test_a_growing_oscillation_is_an_oscillation():
 
 def test_quantized_signals():
     # a level held still, and a reading flickering between two counts, are not tones
-    assert verdict(np.full(T.size, 7 * COUNT)).status == "stable"
+    held = verdict(np.full(T.size, 7 * COUNT))
+    assert held.status == "stable" and held.reason.endswith("holds still")
     flicker = quantized(0.5 * COUNT + RNG.normal(0, 0.4 * COUNT, T.size))
     assert set(np.round(flicker / COUNT)) <= {-1.0, 0.0, 1.0, 2.0}
     assert verdict(flicker).status == "stable"
@@ -155,6 +156,8 @@ def test_diverged_and_bad_input():
         verdict(np.zeros(T.size - 1))
     with pytest.raises(ValueError, match="uniformly"):
         oscillation_verdict(T ** 2, np.zeros(T.size), quantum=COUNT)
+    with pytest.raises(ValueError, match="diverged_at"):
+        verdict(np.zeros(T.size), diverged_at=None)
     with pytest.raises(ValueError, match="non-finite"):
         verdict(np.full(T.size, np.nan))
 

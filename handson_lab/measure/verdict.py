@@ -463,6 +463,9 @@ def oscillation_verdict(t, y, *, quantum: float, quanta: float = 2.0, window: fl
         raise ValueError(f"min_cycles must be a number >= {_LOBE + 2:g} (a tone needs bins of "
                          f"floor below it), got {min_cycles!r}")
     threshold = quanta * quantum
+    if not isinstance(diverged_at, (int, float, np.integer, np.floating)) or diverged_at != \
+            diverged_at:
+        raise ValueError(f"diverged_at must be a time in s or inf, got {diverged_at!r}")
     if math.isfinite(diverged_at):
         return OscillationVerdict("diverged", float(diverged_at),
                                   f"a state left its physical bounds at t = {diverged_at:.4f} s",
@@ -501,8 +504,9 @@ def oscillation_verdict(t, y, *, quantum: float, quanta: float = 2.0, window: fl
                    persistence=persistence, threshold=threshold, per_window=per_window)
     if a_last < threshold:
         return OscillationVerdict(
-            "stable", math.inf, f"no tone of {threshold:.3g} ({unit}) or more: the strongest "
-            f"peak is {tone}", **figures)
+            "stable", math.inf, f"no tone of {threshold:.3g} ({unit}) or more: " + (
+                f"the strongest peak is {tone}" if a_last > 0 else "the output holds still"),
+            **figures)
     if g_last < tonality:
         return OscillationVerdict(
             "stable", math.inf, f"broadband, not a tone: the strongest peak ({tone}) stands "
