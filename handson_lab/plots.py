@@ -552,12 +552,12 @@ def ripple_plot(scans, *, chatter_rms: float | None = None, window: float | None
         for j, (ax, x) in enumerate(zip(axes, (sc.gains, sc.deflection_gains))):
             ax.loglog(x, sc.ripple, m + "-", ms=3, lw=1, color=c, mfc="none" if j else c,
                       label=f"{label}: voltage ripple" if j == 0 else None, zorder=2)
-            for word, marker in (("saturated", "o"), ("diverged", "x")):
+            for word, marker in (("saturated", "o"), ("oscillating", "s"), ("diverged", "x")):
                 hit = status == word
                 if not hit.any():
                     continue
-                y = sc.ripple[hit] if word == "saturated" else np.full(hit.sum(), diverged_level)
-                where = "" if word == "saturated" else f" (marked at {diverged_level:g} V)"
+                y = sc.ripple[hit] if word != "diverged" else np.full(hit.sum(), diverged_level)
+                where = "" if word != "diverged" else f" (marked at {diverged_level:g} V)"
                 ax.plot(x[hit], y, marker, color=c, mfc="none", ms=8, ls="none",
                         label=f"{label}: {word}{where}" if j == 0 else None)
     for ax in axes:

@@ -21,6 +21,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "force": ("ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_RATIO",
               "LAB_CHATTER_GAINS", "LAB_CHATTER_DURATION", "staggered_set_points",
               "lab_force_chatter_gain", "force_loop_critical_gain", "noise_chatter_gain",
-              "RippleScan", "ripple_scan"),
+              "RippleScan", "ripple_scan", "CRITERIA", "sensor_quantum",
+              "oscillation_duration", "oscillation_verdicts"),
     "specs": ("SpeedResult", "speed_test", "ContinuousForce", "continuous_force"),
 })

@@ -7,7 +7,9 @@
   bandwidth of measured gains;
 - ``step``: step figures of a recorded response (overshoot, rise, settling within a band that
   respects the sensor's resolution);
-- ``verdict``: stable, chattering, saturated or diverged, from a run's voltage.
+- ``verdict``: stable, chattering, saturated or diverged, from a run's voltage
+  (``classify_run``); stable, oscillating or diverged from its physical output, a sustained
+  tone told from noise (``oscillation_verdict``).
 
 Nothing here runs a robot or needs a system: plain arrays in, numbers out (numpy and, for the
 fit, SciPy). The protocols that produce the arrays are in :mod:`handson_lab.experiments`; the
@@ -22,5 +24,6 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
               "SweepResult"),
     "step": ("StepMetrics", "response_metrics"),
     "verdict": ("RunVerdict", "classify_run", "classify_trials", "voltage_ripple",
-                "CHATTER_CRITERION"),
+                "CHATTER_CRITERION", "OscillationVerdict", "oscillation_verdict",
+                "trace_oscillations", "OSCILLATION_CRITERION"),
 })
