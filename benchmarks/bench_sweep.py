@@ -36,6 +36,8 @@ from handson_lab.device import PAPER_DEVICE  # noqa: E402
 from handson_lab.experiments import sine_sweep  # noqa: E402
 from handson_lab.measure import LAB_FREQUENCIES, bode_gains  # noqa: E402
 from handson_lab.robot import Clamped, Nonidealities, Robot  # noqa: E402
+from handson_lab.experiments import force_bandwidth_sweep  # noqa: E402
+from handson_lab.presets import preset  # noqa: E402
 
 AMPLITUDE, BIAS = 1.0, -1.5
 RTOL = 1e-4
@@ -90,14 +92,49 @@ def continuous_closed_loop(robot: Robot, frequency: float):
                          name="force_sweep_loop")
 
 
-def run_control(robot: Robot, freqs, method: str):
+def continuous_module6_loop(robot: Robot, frequency: float):
+    """The original Module 6 loop (force P 6.5 on the filtered force into velocity P 1.2 on the
+    pulley velocity) as a continuous-time python-control system: the force filter as its
+    continuous equivalent, saturation and friction in the right-hand side; the chain's hold,
+    dead zone, counts and capture unit cannot be expressed there and are left out of both runs."""
+    import control
+
+    p, pm = robot.params, robot.plant
+    A, B = pm.A, pm.B
+    n = A.shape[0]
+    iw = pm.index("omega_a")
+    c_defl = pm.c_deflection
+    a_f, b_f = robot.velocity_filter()
+    wc = -math.log(a_f) / robot.sample_time
+    kdc = b_f / (1.0 - a_f)
+    gains = preset("module6").gains
+    kpf, kpv = gains["force_kp"][0], gains["velocity_kp"][0]
+    gain_f, N = p.kf / p.Lh, robot.N
+    w = 2.0 * math.pi * frequency
+
+    def updfcn(t, x, u, params):
+        xp = x[:n]
+        ref = BIAS if t < SETTLE else BIAS + AMPLITUDE * math.sin(w * (t - SETTLE))
+        v_ref = kpf * (ref - x[n])
+        volts = min(max(kpv * (v_ref - xp[iw] / N), -p.v_max), p.v_max)
+        tau = -p.tau_c * min(max(xp[iw] / p.omega_s, -1.0), 1.0)
+        dx = np.empty(n + 1)
+        dx[:n] = A @ xp + B[:, 0] * volts + B[:, 1] * tau
+        dx[n] = wc * (kdc * gain_f * (c_defl @ xp) - x[n])
+        return dx
+
+    return control.nlsys(updfcn, lambda t, x, u, params: np.array([x[n]]), inputs=0,
+                         outputs=["force"], states=n + 1, name="module6_loop")
+
+
+def run_control(robot: Robot, freqs, method: str, build=None):
     import control
 
     gains, times = [], []
     spt = int(round(TRIAL / LOG))
     t_eval = SETTLE + np.arange(spt) * LOG
     for f in freqs:
-        sys_ = continuous_closed_loop(robot, f)
+        sys_ = (build or continuous_closed_loop)(robot, f)
         t0 = time.perf_counter()
         resp = control.input_output_response(
             sys_, timepts=np.array([0.0, SETTLE + TRIAL]), inputs=0.0,
@@ -168,6 +205,26 @@ def main(argv=None):
           f"integrators) that the continuous-time model cannot express")
     print(f"full model vs quantization/noise-free model, largest gain difference over 24 trials:"
           f" {np.max(np.abs(full.gains_db - fast.gains_db)):.3f} dB")
+
+
+    # the original Module 6 protocol with the signal chain as built, on the identified robot
+    force_bandwidth_sweep(AMPLITUDE, frequencies=freqs[:2])                # warm-up
+    best6 = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sw6 = force_bandwidth_sweep(AMPLITUDE)
+        best6 = min(best6, time.perf_counter() - t0)
+    print(f"\nhandson_lab force_bandwidth_sweep, original Module 6 protocol, signal chain as "
+          f"built (Hall counts, auto-zero, force filter, 1 kHz hold, dead zone, capture unit, "
+          f"enable), 24 trials x 4.1 s at 10 kHz: {best6:.3f} s (best of 3; goal <= 1 s); "
+          f"-3 dB at {sw6.bandwidth()}")
+    r6 = preset("module6").robot()
+    g6, t6 = run_control(r6, freqs[pick], args.method, build=continuous_module6_loop)
+    t6_24 = float(t6.mean()) * len(freqs)
+    print(f"python-control, the same loop without the chain's nonlinear steps, {pick.size} of "
+          f"24 trials: {t6.mean():.2f} s per trial -> EXTRAPOLATED to 24 trials: {t6_24:.1f} s")
+    print(f"speed ratio (python-control extrapolated / handson_lab with the full chain): "
+          f"{t6_24 / best6:.0f}x  (goal >= 50x)")
 
 
 if __name__ == "__main__":
