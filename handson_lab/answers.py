@@ -89,6 +89,11 @@ EXPECTED_KEYS: dict[str, tuple[str, ...]] = {
         "m3.lab.Kp_chatter_stiff", "m3.lab.Kp_chatter_compliant", "m3.lab.kfc_estimated",
         "m3.lab.kfc_analytic", "m3.lab.kfc_as_built",
     ),
+    "m4": ("m4.Jh", "m4.k_sensor", "m4.locked.wn", "m4.locked.zeta", "m4.locked.bandwidth", "m4.Zout.free.num", "m4.Zout.free.den", "m4.Zout.controlled.num", "m4.Zout.controlled.den", "m4.Zout.high_frequency_stiffness", "m4.lab.Zout.on", "m4.lab.Zout.off", "m4.lab.ripple"),
+    "m6": (
+        "m6.bw.small", "m6.position_bw", "m6.bw.medium", "m6.decrease.medium",
+        "m6.bw.large", "m6.decrease.large", "m6.slew_bound",
+    ),
 }
 
 #: SI unit -> the unit the handout prints such values in (a key of ``params.UNITS``, or a power
