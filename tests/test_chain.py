@@ -132,3 +132,11 @@ def test_preset_errors_name_the_culprit():
 def test_module4_pulse_is_100_volts_for_half_of_five_seconds_after_three():
     t = np.array([0.0, 2.99, 3.0, 5.49, 5.5, 8.0, 10.6])
     assert pulse(t).tolist() == [0, 0, 100, 100, 0, 100, 0]
+
+
+def test_capture_unit_without_encoder_counts_is_the_exact_difference():
+    r = Robot(environment=Free(), chain=SignalChain(velocity="capture")).replace(
+        **LIN, encoder_quantization=False)
+    tr = simulate(r, lambda t, m, ref: np.full_like(m.force, 3.0), 0.0, 0.3)
+    w_true = tr.omega_a[0, -500:] / r.N
+    assert np.max(np.abs(tr.pulley_velocity_meas[0, -500:] / w_true - 1.0)) < 0.01

@@ -27,6 +27,10 @@ MODULE_1 = ROOT / "notebooks" / "01_motion_control.ipynb"
 
 
 @pytest.fixture(scope="module")
+#: Pre-lab exercises per module in the handout (Module 6 asks for no pre-lab report).
+PRELAB_EXERCISES = {"m1": 6, "m2": 4, "m3": 3, "m4": 2, "m5": 2, "m6": 0}
+
+
 def course(run_once):
     """The key command's run over every notebook (once for all xdist workers)."""
     def make_key(out):
@@ -47,10 +51,11 @@ def _module(path: Path) -> str:
 
 
 def test_answer_key_of_every_module(course):
-    assert [nb.name[:2] for nb in NOTEBOOKS] == ["01", "02", "03"]
+    modules = [f"m{int(nb.name[:2])}" for nb in NOTEBOOKS]
+    assert modules == sorted(EXPECTED_KEYS) and modules[:3] == ["m1", "m2", "m3"]
     doc = json.loads(course["path"].read_text())
     data = {d["key"]: d for d in doc["answers"]}
-    for module in ("m1", "m2", "m3"):
+    for module in modules:
         assert set(EXPECTED_KEYS[module]) <= set(data), module
     assert data["m1.p.Kp_limit_reduced"]["value"] == "inf"
     assert abs(data["m1.pd.bandwidth"]["value"] - 15.0) <= 0.3
@@ -143,7 +148,7 @@ def test_student_edition_stubs_each_exercise_and_fills_back_to_the_solution(path
         assert all(m.startswith(f"{label}: ") for m in messages), (i, messages)
     # every pre-lab exercise of the module has something to do (pre-lab 1 of Module 1 is prose)
     assert {e for e in exercises if e.startswith("pre-lab")} == {
-        f"pre-lab {n}" for n in range(1, {"m1": 6, "m2": 4, "m3": 3}[_module(path)] + 1)}
+        f"pre-lab {n}" for n in range(1, PRELAB_EXERCISES[_module(path)] + 1)}
     # what the edition adds stays within the notebooks' line length
     added = [line for c in edition.cells if edition_module._is_placeholder_cell(c)
              for line in c.source.split("\n")]

@@ -24,4 +24,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
               "RippleScan", "ripple_scan", "CRITERIA", "sensor_quantum",
               "oscillation_duration", "oscillation_verdicts"),
     "specs": ("SpeedResult", "speed_test", "ContinuousForce", "continuous_force"),
+    "bandwidth": ("MODULE6_AMPLITUDES", "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
+                  "SlewBound", "slew_bound", "RemedyGrid", "remedy_grid", "Module1Bandwidths",
+                  "module1_bandwidths", "SweepDifference", "sweep_difference"),
 })

@@ -423,7 +423,9 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
                 state = rc[-1]
                 prev = state[lay.counts_prev]
                 np.subtract(counts, prev, out=dcnt)
-                if dcnt.any():
+                if not quant_e:                      # no counts, no edges: the exact difference
+                    np.copyto(state[lay.capture], dcnt)
+                elif dcnt.any():
                     np.not_equal(dcnt, 0.0, out=moved)
                     np.maximum(counts, prev, out=lvl)            # the count boundary crossed
                     last = state[lay.counts_angle_prev]
