@@ -1,0 +1,243 @@
+"""Module 5's cascade: its linear model, its stability limits, its experiments and figures.
+
+The model's blocks are checked against independent computations: the same loops closed by
+``control.feedback`` on ``models.sea_plant_ss``, the target impedances in closed form, the
+virtual mass-spring against the controller the virtual robot runs
+(``controllers.MassSpring``), the eigenvalue scan of the limits against python-control's z-plane
+crossing (``analysis.critical_gain``), and the sampled-data limits against the virtual robot
+itself (linear non-idealities: below the limit a run rings down, above it grows).
+"""
+
+import math
+
+import control
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from handson_lab import analysis, checks
+from handson_lab.controllers import PI, Cascade, Impedance, MassSpring
+from handson_lab.device import DEVICE
+from handson_lab.experiments import wall as wexp
+from handson_lab.figures import cascade as cfig
+from handson_lab.measure.verdict import OscillationVerdict
+from handson_lab.models import impedance_control as ic
+from handson_lab.models import sea_plant_ss
+from handson_lab.presets import preset
+from handson_lab.robot import Clamped, Free, Hand, Nonidealities, Robot, SignalChain, simulate
+
+GAINS = ic.CascadeGains(velocity_kp=15.0, velocity_ki=20.0, force_kp=5.0)
+TS = DEVICE.ts
+
+
+def _rate_of(P, row):
+    """d/dt of output ``row`` of a state-space plant whose C B is zero (a position)."""
+    C = np.asarray(P.C)[row:row + 1]
+    return control.ss(P.A, np.asarray(P.B)[:, :1], C @ np.asarray(P.A), 0.0)
+
+
+def _filter():
+    wc, g = ic.velocity_filter_corner(DEVICE), DEVICE.filter_gain / (1 - DEVICE.filter_pole)
+    return control.ss(control.tf([g * wc], [1.0, wc]))
+
+
+def test_velocity_and_force_loops_against_feedback_on_the_plant():
+    N = DEVICE.rg * DEVICE.rc
+    C_v = control.ss(control.tf([15.0, 20.0], [1.0, 0.0]))
+    w_free = _rate_of(sea_plant_ss(DEVICE, Free()), 0) * (1 / N)
+    checks.assert_same_tf(control.feedback(C_v * w_free, _filter()),
+                          ic.velocity_loop(DEVICE, GAINS, environment=Free()), rtol=1e-6)
+    P = sea_plant_ss(DEVICE, Clamped())
+    F_per_V = control.ss(P.A, np.asarray(P.B)[:, :1],
+                         np.asarray(P.C)[1:2] * DEVICE.kf / DEVICE.Lh, 0.0)
+    G_F = F_per_V * control.feedback(C_v, _filter() * _rate_of(P, 0) * (1 / N))
+    checks.assert_same_tf(control.feedback(5.0 * G_F, 1), ic.force_loop(DEVICE, GAINS),
+                          rtol=1e-6)
+    checks.assert_same_tf(G_F, ic.force_open_loop(DEVICE, GAINS), rtol=1e-6)
+
+
+def test_desired_impedances_in_closed_form():
+    Lh = DEVICE.Lh
+    checks.assert_same_tf(ic.desired_impedance(ic.wall_law(50.0, 0.7)),
+                          control.tf([0.7 * Lh, 50.0 * Lh], [1.0, 0.0]), rtol=1e-9)
+    m, k, b = 1.5, 20.0, 0.2          # as built: F_ref = -k m s^2 / (m s^2 + b s + k) x
+    checks.assert_same_tf(ic.desired_impedance(ic.mass_spring_law(m, k, b)),
+                          control.tf([Lh * k * m, 0.0], [m, b, k]), rtol=1e-9)
+    wn, zeta = ic.mass_spring_frequency(m, k, b)
+    assert wn == pytest.approx(math.sqrt(k / m))
+    assert zeta == pytest.approx(b / (2 * math.sqrt(k * m)))
+
+
+def test_the_sampled_mass_spring_is_the_controller_the_robot_runs():
+    law = ic.mass_spring_law(1.5, 20.0, 0.2, dt=TS)
+    lti = MassSpring(1.5, 20.0, 0.2).lti(TS)
+    from handson_lab.robot.signals import MEASUREMENTS
+    col = MEASUREMENTS.index("pulley_angle")
+    np.testing.assert_allclose(law.A, lti.A[0], rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(law.B)[:, 0], lti.Bm[0][:, col], rtol=1e-12)
+    np.testing.assert_allclose(law.C, lti.C[0], rtol=1e-12)
+    assert float(law.D[0, 0]) == pytest.approx(float(lti.Dm[0][0, col]))
+
+
+def test_rendered_impedance_at_low_frequency():
+    Kt = 50.0 * DEVICE.Lh
+    w = 0.05 * GAINS.velocity_ki / GAINS.velocity_kp
+    pulley = ic.rendered_impedance(DEVICE, GAINS, ic.wall_law(50.0, 0.0))
+    handle = ic.rendered_impedance(DEVICE, GAINS, ic.wall_law(50.0, 0.0), position="handle")
+    at = [abs(analysis.response(Z, [w])[0]) * w for Z in (pulley, handle)]
+    assert at[0] == pytest.approx(Kt * DEVICE.kf / (Kt + DEVICE.kf), rel=0.01)   # in series
+    assert at[1] == pytest.approx(Kt, rel=0.01)
+    free = ic.rendered_impedance(DEVICE, GAINS)             # backdrivable: the damper Lh/Kf
+    assert abs(analysis.response(free, [w])[0]) == pytest.approx(DEVICE.Lh / 5.0, rel=0.02)
+    # the handle's inertia is what is left at high frequency, added outside every loop
+    no_jh = ic.rendered_impedance(DEVICE, GAINS, handle_inertia=False)
+    wh = 1e5
+    diff = analysis.response(free, [wh])[0] - analysis.response(no_jh, [wh])[0]
+    assert diff == pytest.approx(1j * wh * DEVICE.Jh, rel=1e-6)
+
+
+@pytest.mark.parametrize("force_filter", [False, True])
+def test_force_gain_limit_eigenvalues_against_the_z_plane(force_filter):
+    opts = dict(environment=Clamped(), dt=TS, force_filter=force_filter)
+    lim = ic.force_gain_limit(DEVICE, GAINS, **opts)
+    cg = analysis.critical_gain(control.tf(ic.force_open_loop(DEVICE, GAINS, **opts)))
+    assert lim.gain == pytest.approx(cg.gain, rel=1e-3)   # a 9th-order z-polynomial's round-off
+    assert lim.omega == pytest.approx(cg.omega, rel=1e-3)
+    # the filter in the loop costs phase: a much lower limit
+    assert lim.gain < (10.0 if force_filter else 60.0)
+
+
+def _grows(trace, start_s):
+    """Per trial: does the fast part of the voltage (its sample-to-sample change) grow from
+    ``start_s`` to the end (or did the trial diverge)?"""
+    dv = np.diff(trace.voltage, axis=1)
+    k = int(start_s / trace.ts)
+    early = np.std(dv[:, k:k + 500], axis=1)
+    late = np.std(dv[:, -500:], axis=1)
+    return trace.diverged | (late > early)
+
+
+def test_force_gain_limit_on_the_virtual_robot():
+    """The linear robot below and above the predicted limit: decays, grows (clamped, a step)."""
+    r = Robot(environment=Clamped(), nonideal=Nonidealities.linear())
+    lim = ic.force_gain_limit(r.params, GAINS, **wexp.linear_options(r)).gain
+    ks = lim * np.array([0.95, 1.05])
+    tr = simulate(r, Cascade(PI(ks, 0.0, "force"), PI(15.0, 20.0, "pulley_velocity")), 1.0, 0.4)
+    assert list(_grows(tr, 0.05)) == [False, True]
+
+
+def test_the_hold_and_the_filter_against_the_virtual_robot():
+    chain = SignalChain(force_filter=True, hold=0.001)
+    r = Robot(environment=Clamped(), nonideal=Nonidealities.linear(), chain=chain)
+    opts = wexp.linear_options(r)
+    assert opts["hold"] == 10 and opts["force_filter"] and opts["velocity_filter"]
+    lim = ic.force_gain_limit(r.params, GAINS, **opts).gain
+    assert lim < ic.force_gain_limit(r.params, GAINS, **dict(opts, hold=1)).gain
+    ks = lim * np.array([0.93, 1.07])
+    tr = simulate(r, Cascade(PI(ks, 0.0, "force"), PI(15.0, 20.0, "pulley_velocity")), 1.0, 1.2)
+    assert list(_grows(tr, 0.1)) == [False, True]
+
+
+def test_wall_stiffness_limit_on_the_virtual_robot():
+    """The wall in contact (a hand pressing), fused as a two-sided impedance on the pulley."""
+    env = Hand(anchor=lambda t: -0.05 * np.clip(t / 0.05, 0, 1))
+    r = Robot(environment=env, nonideal=Nonidealities.linear())
+    lim = ic.wall_stiffness_limit(r.params, GAINS, damping=0.0, **wexp.linear_options(r)).gain
+    ks = lim * np.array([0.9, 1.3])      # above the limit its mode grows slowly at first
+    ctrl = Cascade(Impedance(ks * r.params.Lh, 0.0, position="pulley_angle",
+                             rate="pulley_velocity"),
+                   PI(5.0, 0.0, "force"), PI(15.0, 20.0, "pulley_velocity"))
+    tr = simulate(r, ctrl, 0.0, 0.5)
+    assert list(_grows(tr, 0.1)) == [False, True]
+
+
+def test_loop_phases_and_bad_input():
+    phases = ic.loop_phases(DEVICE, GAINS, dt=TS, hold=10)
+    assert len(phases) == 2 and phases[0].nstates == phases[1].nstates
+    with pytest.raises(ValueError, match="position"):
+        ic.cascade_blocks(DEVICE, GAINS, position="elbow")
+    with pytest.raises(ValueError, match="gains"):
+        ic.cascade_blocks(DEVICE, None)
+    with pytest.raises(ValueError, match="hold"):
+        ic.cascade_blocks(DEVICE, GAINS, hold=10)             # continuous blocks cannot hold
+    with pytest.raises(ValueError, match="law"):
+        ic.cascade_blocks(DEVICE, GAINS, ic.wall_law(1.0), dt=TS)   # a continuous law, sampled
+    with pytest.raises(ValueError, match="stiffness"):
+        ic.wall_law(-1.0)
+    with pytest.raises(ValueError, match="mass"):
+        ic.mass_spring_law(0.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match="velocity_kp"):
+        ic.CascadeGains(math.nan, 1.0, 1.0)
+    with pytest.raises(ValueError, match="unstable"):
+        ic.force_gain_limit(DEVICE, GAINS, gain_range=(100.0, 1e4), environment=Clamped(), dt=TS)
+
+
+# --- experiments ---------------------------------------------------------------------------
+
+def test_preset_gains_and_linear_options():
+    g = wexp.cascade_gains(preset("module5_wall"))
+    assert (g.velocity_kp, g.velocity_ki, g.force_kp) == (15.0, 20.0, 5.0)
+    with pytest.raises(ValueError, match="cascade"):
+        wexp.cascade_gains(preset("module2_force", kp=1.0, ki=1.0))
+    opts = wexp.linear_options(preset("module5_wall").robot())
+    assert opts["hold"] == 10 and opts["force_filter"] and not opts["velocity_filter"]
+
+
+def test_drive_amplitude_and_the_hand():
+    t = np.arange(0.0, 4.0, 1e-3)
+    y = 0.3 + 0.1 * t + 0.7 * np.sin(2 * np.pi * 2.0 * t + 0.4)
+    assert wexp.drive_amplitude(t, y, 2.0) == pytest.approx(0.7, rel=1e-9)
+    with pytest.raises(ValueError, match="frequency"):
+        wexp.drive_amplitude(t, y, -1.0)
+    hand = wexp.hand_pressing(0.1, start=0.3, ramp=0.3)
+    a = hand.signals(np.array([0.0, 0.3, 0.45, 0.6, 1.0]))[:, 0]
+    np.testing.assert_allclose(a, [0.0, 0.0, -0.05, -0.1, -0.1])
+    motion = wexp.handle_motion(0.05, 1.0, start=0.3).signals(np.array([0.0, 0.3, 0.55]))
+    np.testing.assert_allclose(motion[:, 0], [0.0, 0.0, 0.05], atol=1e-12)
+    np.testing.assert_allclose(motion[1, 1], 0.05 * 2 * np.pi)
+
+
+def _verdict(status, f=200.0):
+    return OscillationVerdict(status, math.inf if status == "stable" else 1.0, "", frequency=f,
+                              amplitude=0.1 if status != "stable" else 0.01, threshold=0.04)
+
+
+def test_wall_grid_results_and_their_figures():
+    K, B = np.array([50.0, 100.0, 200.0]), np.array([0.0, 1.0])
+    st = [["stable", "stable"], ["stable", "stable"], ["oscillating", "stable"]]
+    verdicts = [[_verdict(x) for x in row] for row in st]
+    felt = [[_verdict("stable") for _ in row] for row in st]
+    grid = wexp.WallGrid(K, B, verdicts, felt, np.array([[2.0, 2.0], [3.0, 3.0], [4.0, 4.0]]),
+                         5.89, 0.062, np.array([150.0, 300.0]))
+    assert grid.max_stiffness(0.0) == (100.0, 200.0)
+    assert grid.max_stiffness(1.0) == (200.0, math.inf)
+    assert grid.index(200.0, 1.0) == 5 and not grid.felt.any()
+    assert isinstance(grid.plot(), Figure)
+    assert isinstance(cfig.contact_stiffness_plot(grid), Figure)
+    assert isinstance(cfig.cascade_diagram(), Figure)
+    Z = ic.rendered_impedance(DEVICE, GAINS, ic.wall_law(50.0))
+    assert isinstance(cfig.impedance_bode_plot({"Z": Z}, {"Z_d": ic.desired_impedance(
+        ic.wall_law(50.0))}, marks=[(400.0, "w_F")]), Figure)
+
+
+def test_backdrive_search_brackets_the_limit_on_the_robot():
+    robot = Robot(environment=wexp.hand_holding())
+    found = wexp.backdrive_search(robot, [3.0, 40.0], refine=0)
+    assert [v.status for v in found.verdicts] == ["stable", "oscillating"]
+    assert found.limit == 40.0 and found.last_stable == 3.0
+    assert found.last_stable < found.prediction.gain < found.limit
+    assert isinstance(found.plot(original=5.0), Figure)
+    with pytest.raises(ValueError, match="gains"):
+        wexp.backdrive_search(robot, [-1.0])
+
+
+def test_the_wall_view_redraws_a_trial():
+    robot = Robot(environment=wexp.hand_pressing())
+    grid = wexp.wall_grid(robot, [50.0], [0.0], window=0.25)
+    view = cfig.WallView()
+    fig = view.update((grid, 0), "K = 50 N/rad")
+    assert isinstance(fig, Figure) and "motor: stable" in view.title_f.get_text()
+    # the hand meets the wall's spring and the flexure in series
+    Kt = 50.0 * robot.params.Lh
+    assert grid.contact_stiffness[0, 0] == pytest.approx(Kt * robot.params.kf
+                                                         / (Kt + robot.params.kf), rel=0.1)
