@@ -90,6 +90,7 @@ EXPECTED_KEYS: dict[str, tuple[str, ...]] = {
         "m3.lab.kfc_analytic", "m3.lab.kfc_as_built",
     ),
     "m4": ("m4.Jh", "m4.k_sensor", "m4.locked.wn", "m4.locked.zeta", "m4.locked.bandwidth", "m4.Zout.free.num", "m4.Zout.free.den", "m4.Zout.controlled.num", "m4.Zout.controlled.den", "m4.Zout.high_frequency_stiffness", "m4.lab.Zout.on", "m4.lab.Zout.off", "m4.lab.ripple"),
+    "m5": ("m5.cascade.velocity_bandwidth", "m5.cascade.force_bandwidth", "m5.wall.stiffness", "m5.wall.stiffness_ratio", "m5.backdrive.Kf_limit", "m5.lab.backdrive.Kf_limit", "m5.lab.wall.max_stiffness", "m5.msd.wn", "m5.msd.zeta", "m5.msd.wn_rendered"),
     "m6": (
         "m6.bw.small", "m6.position_bw", "m6.bw.medium", "m6.decrease.medium",
         "m6.bw.large", "m6.decrease.large", "m6.slew_bound",
