@@ -27,4 +27,10 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "bandwidth": ("MODULE6_AMPLITUDES", "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
                   "SlewBound", "slew_bound", "RemedyGrid", "remedy_grid", "Module1Bandwidths",
                   "module1_bandwidths", "SweepDifference", "sweep_difference"),
+    "wall": ("cascade_gains", "linear_options", "hand_holding", "hand_pressing", "handle_motion",
+             "BackdriveSearch", "backdrive_search", "WallGrid", "wall_grid", "MassSpringRuns",
+             "mass_spring_runs", "drive_amplitude", "WALL_QUANTA"),
+    "impedance": ("ARM", "ARM_SOURCE", "HandMotion", "ImpedanceRun", "PulseRun", "RippleSweep",
+                  "commanded_torque", "hand_motion", "impedance_run", "pulse_run",
+                  "reading_response", "ripple_sweep", "unpowered"),
 })

@@ -9,4 +9,8 @@ from .._lazy import lazy_exports
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "bandwidth": ("BOUND", "amplitude_plot", "bound_plot", "real_virtual_plot", "ln_db_plot",
                   "remedy_plot"),
+    "cascade": ("cascade_diagram", "impedance_bode_plot", "backdrive_plot", "stable_region_plot",
+                "contact_stiffness_plot", "mass_spring_plot", "WallView"),
+    "impedance": ("ImpedanceGainView", "impedance_bode_figure", "impedance_comparison_figure",
+                  "locked_bode_figure", "pulse_figure", "ripple_ratio_figure"),
 })

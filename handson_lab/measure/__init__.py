@@ -26,4 +26,7 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "verdict": ("RunVerdict", "classify_run", "classify_trials", "voltage_ripple",
                 "CHATTER_CRITERION", "OscillationVerdict", "oscillation_verdict",
                 "trace_oscillations", "OSCILLATION_CRITERION"),
+    "impedance": ("ImpedanceEstimate", "ImpedanceMeasurement", "impedance_at",
+                  "impedance_from_readings", "impedance_windows", "phasor",
+                  "reading_impedance_windows", "ripple_ratio_at"),
 })

@@ -30,4 +30,10 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
                      "TorqueProfile", "hand_parameters"),
     "plant": ("PlantModel", "plant_model", "discretize_zoh", "sea_plant_ss"),
     "pivot": ("pivot_stiffness", "pivot_beam_stiffness", "AsBuiltPivot", "as_built_pivot"),
+    "impedance_control": ("CascadeGains", "POSITIONS", "wall_law", "mass_spring_law",
+                          "cascade_blocks", "cascade_system", "velocity_loop", "force_loop",
+                          "force_open_loop", "rendered_impedance", "desired_impedance",
+                          "velocity_filter_corner", "mass_spring_frequency", "loop_phases",
+                          "force_gain_limit", "wall_stiffness_limit"),
+    "output_impedance": ("IMPEDANCE_CASES", "locked_handle_ss", "output_impedance_ss", "ripple_ss"),
 })
