@@ -26,11 +26,11 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9]*.ipynb"))
 MODULE_1 = ROOT / "notebooks" / "01_motion_control.ipynb"
 
 
-@pytest.fixture(scope="module")
 #: Pre-lab exercises per module in the handout (Module 6 asks for no pre-lab report).
 PRELAB_EXERCISES = {"m1": 6, "m2": 4, "m3": 3, "m4": 2, "m5": 2, "m6": 0}
 
 
+@pytest.fixture(scope="module")
 def course(run_once):
     """The key command's run over every notebook (once for all xdist workers)."""
     def make_key(out):
