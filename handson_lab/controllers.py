@@ -366,13 +366,15 @@ class OneSidedWall:
     """Module 5's virtual wall as built: a one-sided spring and damper into a force cascade.
 
     ``F_ref = (x <= r) * (stiffness*(r - x) - damping*v)`` in N, with ``x`` the pulley angle
-    (rad) and ``v`` its measured speed; ``inner`` (a :class:`Cascade` from force to volts) then
-    tracks ``F_ref``. The wall is not linear, so this controller runs step by step (a callable
+    (rad) and ``v`` its measured speed through the original filter 0.004988/(z - 0.995) ("v the
+    filtered pulley velocity", original-lab.md; ``filtered=False``: unfiltered); ``inner`` (a
+    :class:`Cascade` from force to volts) then tracks ``F_ref``. The wall is not linear, so this controller runs step by step (a callable
     for :func:`~handson_lab.robot.simulate`), several times slower than a fused one. Gains
     may be arrays (one trial each).
     """
 
-    def __init__(self, stiffness=50.0, damping=0.0, inner: Stage | None = None):
+    def __init__(self, stiffness=50.0, damping=0.0, inner: Stage | None = None,
+                 filtered: bool = True):
         k, c = _gain(stiffness, "stiffness"), _gain(damping, "damping")
         if np.any(k < 0) or np.any(c < 0):
             raise ValueError("a wall's stiffness and damping must be >= 0")
@@ -381,6 +383,7 @@ class OneSidedWall:
             raise ValueError("inner must be a controller piece from force to volts, "
                              "e.g. Cascade(PI(5, 0, 'force'), PI(15, 20, 'pulley_velocity'))")
         self.stiffness, self.damping, self.inner = k, c, inner
+        self.filtered = bool(filtered)
 
     def __repr__(self):
         return f"OneSidedWall({self.stiffness}, {self.damping}, {self.inner!r})"
@@ -388,10 +391,19 @@ class OneSidedWall:
     def reset(self, n: int, ts: float) -> None:
         """Prepare ``n`` trials at sample time ``ts``."""
         self.inner.reset(n, ts)
+        # 0.004988/(z - 0.995) at 0.1 ms; at another sample time the same corner and DC gain
+        a = 0.995 ** (ts / 1e-4)
+        self._ab = (a, 0.004988 / 0.005 * (1.0 - a))
+        self._v, self._u = np.zeros(n), np.zeros(n)
 
     def __call__(self, t: float, meas, ref) -> np.ndarray:
         """One sample: volts for measurements ``meas`` and wall position ``ref`` (rad)."""
         x, v = meas.pulley_angle, meas.pulley_velocity
+        if self.filtered:
+            a, b = self._ab
+            self._v = a * self._v + b * self._u
+            self._u = np.array(v, dtype=float)
+            v = self._v
         pen = np.asarray(ref, dtype=float) - x
         f_ref = np.where(pen >= 0.0, self.stiffness * pen - self.damping * v, 0.0)
         return self.inner(t, meas, f_ref)
