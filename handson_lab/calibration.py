@@ -140,15 +140,7 @@ def reproduce_specs(params: ParameterSet = PAPER_DEVICE, *, seed: int = 0) -> li
     clamped = Robot(params, Clamped())
     small, large = (sine_sweep(clamped, force_loop, a, -1.5 * a, frequencies=freqs,
                                signal="force_meas", seed=seed) for a in FORCE_AMPLITUDES)
-    values = {
-        "velocity bandwidth": vel.bandwidth().hz,
-        "small force bandwidth": small.bandwidth().hz,
-        "large force bandwidth": large.bandwidth().hz,
-        "nominal speed": speed_test(Robot(params)).rpm,
-        "continuous force": continuous_force(Robot(params)).force,
-    }
-    return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k]), BASIS[k])
-            for k in PUBLISHED]
+    return _checks(params, vel, small, large, BASIS)
 
 
 #: What each figure of :func:`predict_specs` rests on.
@@ -183,6 +175,11 @@ def predict_specs(params: ParameterSet = IDENTIFIED_DEVICE, *, seed: int = 0) ->
     robot = Robot(params, Clamped())
     small, large = (force_bandwidth_sweep(a, robot=robot, frequencies=freqs, seed=seed)
                     for a in FORCE_AMPLITUDES)
+    return _checks(params, vel, small, large, PREDICTION_BASIS)
+
+
+def _checks(params, vel, small, large, basis) -> list[SpecCheck]:
+    """The five figures from the three sweeps, the speed test and the continuous force."""
     values = {
         "velocity bandwidth": vel.bandwidth().hz,
         "small force bandwidth": small.bandwidth().hz,
@@ -190,5 +187,5 @@ def predict_specs(params: ParameterSet = IDENTIFIED_DEVICE, *, seed: int = 0) ->
         "nominal speed": speed_test(Robot(params)).rpm,
         "continuous force": continuous_force(Robot(params)).force,
     }
-    return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k]),
-                      PREDICTION_BASIS[k]) for k in PUBLISHED]
+    return [SpecCheck(k, PUBLISHED[k][1], PUBLISHED[k][0], float(values[k]), basis[k])
+            for k in PUBLISHED]

@@ -74,6 +74,31 @@ def _lever(p: ParameterSet, lever) -> float:
     return _number(lever, "lever", positive=True)
 
 
+def _motor_rows(A, B, ix, p, volts, tsens, N, J, ke, inductance) -> None:
+    """Fill the rotor's (and the winding's) rows of ``A``, ``B`` in place.
+
+    ``volts`` and ``tsens`` are rows over ``[states, input]``: the terminal voltage and the
+    sensor torque as linear functions of the state and the input. The rotor obeys
+    ``J omega_a' = Km i - bm omega_a - T_sens/N``; the winding ``L i' = V - R i - ke omega_a``
+    (without inductance, ``i = (V - ke omega_a)/R``).
+    """
+    n = A.shape[0]
+    rotor = -tsens / N
+    rotor[ix["omega_a"]] -= p.bm
+    if inductance:
+        rotor[ix["i"]] += p.Km
+        circuit = volts.copy()
+        circuit[ix["i"]] -= p.R
+        circuit[ix["omega_a"]] -= ke
+        A[ix["i"], :] = circuit[:n] / p.L
+        B[ix["i"], 0] = circuit[n] / p.L
+    else:
+        rotor += p.Km / p.R * volts
+        rotor[ix["omega_a"]] -= p.Km * ke / p.R
+    A[ix["omega_a"], :] = rotor[:n] / J
+    B[ix["omega_a"], 0] = rotor[n] / J
+
+
 def locked_handle_ss(p: ParameterSet, *, stiffness: float | None = None,
                      damping: float = 0.0) -> "control.StateSpace":
     """The handle ``Jh`` on the flexure with the actuator locked (pulley still): pre-lab 1.
@@ -212,22 +237,7 @@ def output_impedance_ss(p: ParameterSet, case: str = "unpowered", *,
     A[ix["theta_h"], :] = 0.0
     B[ix["theta_h"], 0] = 1.0
     A[ix["theta_a"], ix["omega_a"]] = 1.0
-    # rotor: J omega_a' = Km i - bm omega_a - T_sens/N
-    rotor = -tsens / N
-    rotor[ix["omega_a"]] -= p.bm
-    if inductance:
-        rotor[ix["i"]] += p.Km
-        # L i' = V - R i - ke omega_a
-        circuit = volts.copy()
-        circuit[ix["i"]] -= p.R
-        circuit[ix["omega_a"]] -= ke
-        A[ix["i"], :] = circuit[:n] / p.L
-        B[ix["i"], 0] = circuit[n] / p.L
-    else:
-        rotor += p.Km / p.R * volts
-        rotor[ix["omega_a"]] -= p.Km * ke / p.R
-    A[ix["omega_a"], :] = rotor[:n] / J
-    B[ix["omega_a"], 0] = rotor[n] / J
+    _motor_rows(A, B, ix, p, volts, tsens, N, J, ke, inductance)
     C = -tsens[:n][None, :]
     D = np.array([[-tsens[n]]])
     return control.ss(A, B, C, D, inputs=["omega_h"], outputs=["tau_out"], states=states)
@@ -284,19 +294,6 @@ def ripple_ss(p: ParameterSet, *, stiffness: float | None = None, damping: float
     volts[n] = p.R / (N * p.Km)                 # V_r from T_cmd
     volts -= kpf / Lh * tsens
     A[ix["theta_a"], ix["omega_a"]] = 1.0
-    rotor = -tsens / N
-    rotor[ix["omega_a"]] -= p.bm
-    if inductance:
-        rotor[ix["i"]] += p.Km
-        circuit = volts.copy()
-        circuit[ix["i"]] -= p.R
-        circuit[ix["omega_a"]] -= ke
-        A[ix["i"], :] = circuit[:n] / p.L
-        B[ix["i"], 0] = circuit[n] / p.L
-    else:
-        rotor += p.Km / p.R * volts
-        rotor[ix["omega_a"]] -= p.Km * ke / p.R
-    A[ix["omega_a"], :] = rotor[:n] / J
-    B[ix["omega_a"], 0] = rotor[n] / J
+    _motor_rows(A, B, ix, p, volts, tsens, N, J, ke, inductance)
     return control.ss(A, B, tsens[:n][None, :], [[tsens[n]]], inputs=["T_cmd"],
                       outputs=["T_sens"], states=states)
