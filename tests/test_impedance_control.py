@@ -16,8 +16,8 @@ import pytest
 from matplotlib.figure import Figure
 
 from handson_lab import analysis, checks
-from handson_lab.controllers import PI, Cascade, Impedance, MassSpring
-from handson_lab.device import DEVICE
+from handson_lab.controllers import PI, Cascade, Impedance, MassSpring, OneSidedWall
+from handson_lab.device import DEVICE, IDENTIFIED_DEVICE
 from handson_lab.experiments import wall as wexp
 from handson_lab.figures import cascade as cfig
 from handson_lab.measure.verdict import OscillationVerdict
@@ -149,6 +149,98 @@ def test_wall_stiffness_limit_on_the_virtual_robot():
                    PI(5.0, 0.0, "force"), PI(15.0, 20.0, "pulley_velocity"))
     tr = simulate(r, ctrl, 0.0, 0.5)
     assert list(_grows(tr, 0.1)) == [False, True]
+
+
+class _Pass:
+    """An inner stage that hands the force reference back (to read what the wall asks)."""
+    lti = None
+
+    def reset(self, n, ts):
+        pass
+
+    def __call__(self, t, meas, ref):
+        return np.array(ref, dtype=float)
+
+
+def test_the_damper_filter_is_the_filter_the_wall_runs():
+    """The block ``damper_filter`` (v -> v_d) against OneSidedWall's damper, sample by sample:
+    F_ref = -B v_d in contact, for a random velocity record."""
+    from handson_lab.robot.signals import MEASUREMENTS, Measurements
+    blocks = ic.cascade_blocks(DEVICE, GAINS, dt=TS, damper_filter=True)
+    assert blocks["impedance"].input_labels == ["x", "v_d"]
+    v = np.random.default_rng(1).normal(size=400)
+    y = np.asarray(control.forced_response(blocks["damper_filter"], T=np.arange(v.size) * TS,
+                                           U=v).outputs).ravel()
+    wall = OneSidedWall(0.0, 2.0, _Pass())
+    wall.reset(1, TS)
+    buf = np.zeros((len(MEASUREMENTS), 1))
+    buf[MEASUREMENTS.index("pulley_angle")] = -0.1             # in contact
+    f = []
+    for k, vk in enumerate(v):
+        buf[MEASUREMENTS.index("pulley_velocity")] = vk
+        f.append(wall(k * TS, Measurements(buf), np.zeros(1))[0])
+    np.testing.assert_allclose(f, -2.0 * y, rtol=1e-9, atol=1e-12)
+    # without the filter the law reads v itself
+    assert ic.cascade_blocks(DEVICE, GAINS, dt=TS)["impedance"].input_labels == ["x", "v"]
+
+
+def _linear_wall_robot():
+    """The as-built chain on the linear robot, without the Hall counts and the dead zone: the
+    capture unit without encoder counts reads the exact difference; a hand presses in."""
+    chain = SignalChain.as_built().replace(hall_counts=False, dead_zone=0.0)
+    return Robot(environment=wexp.hand_pressing(0.05, start=0.25, ramp=0.05),
+                 nonideal=Nonidealities.linear(), chain=chain)
+
+
+def test_the_filtered_damper_lowers_the_wall_limit_on_the_virtual_robot():
+    """The damper as built (filtered) and unfiltered: the model's limits, and the linear robot
+    below and above the filtered one (the unfiltered damper, stiffer still, stays stable)."""
+    r = _linear_wall_robot()
+    opts = wexp.linear_options(r)
+    lim = {(b, f): ic.wall_stiffness_limit(r.params, GAINS, damping=b, damper_filter=f,
+                                           **opts).gain
+           for b in (0.0, 3.0) for f in (False, True)}
+    assert lim[0.0, True] == pytest.approx(lim[0.0, False], rel=1e-9)
+    assert lim[3.0, False] > 2 * lim[0.0, False]          # a damper on the raw velocity helps
+    assert lim[3.0, True] < lim[0.0, True]                # through the filter it hurts
+    ks = lim[3.0, True] * np.array([0.9, 1.3])
+    tr = simulate(r, OneSidedWall(ks, np.full(2, 3.0), Cascade(PI(5.0, 0.0, "force"),
+                                                   PI(15.0, 20.0, "pulley_velocity"))), 0.0, 0.9,
+                  n=2)
+    assert not tr.diverged.any() and list(_grows(tr, 0.35)) == [False, True]
+    raw = simulate(r, OneSidedWall(ks[1:], 3.0, Cascade(PI(5.0, 0.0, "force"),
+                                                        PI(15.0, 20.0, "pulley_velocity")),
+                                   filtered=False), 0.0, 0.9)
+    assert list(_grows(raw, 0.35)) == [False]
+
+
+def test_the_wall_grid_brackets_its_prediction_and_the_encoder_explains_the_departure():
+    """wall_grid's verdicts against its linear limits: on the linear robot the bracket holds the
+    limit at both dampings. As built, the filtered damper oscillates below it (the notebook's
+    grid); the encoder's counts (read through the capture unit) are what does it: with them the
+    motor jitters by a count or more at B = 3, well inside the limit, without them it keeps
+    still at B = 3 as at B = 0."""
+    K, B = np.geomspace(800.0, 3200.0, 5), np.array([0.0, 3.0])
+    lin = wexp.wall_grid(_linear_wall_robot(), K, B, as_built=False, window=0.25)
+    assert lin.filtered and lin.predicted[1] < lin.predicted[0]
+    for j, b in enumerate(B):
+        last, first = lin.max_stiffness(b)
+        assert last < lin.predicted[j] < first
+    built = Robot(params=IDENTIFIED_DEVICE, environment=wexp.hand_pressing())
+    no_counts = built.replace(nonideal=built.nonideal.replace(encoder_quantization=False))
+    K2, q = np.array([200.0, 1131.0]), wexp.sensor_quantum(built, "theta_a")
+
+    def run(robot):
+        g = wexp.wall_grid(robot, K2, B, window=0.25)
+        th = g.trace.theta_a[:, -2500:]
+        return g, (np.std(th, axis=1) / q).reshape(g.stable.shape)   # counts RMS, last 0.25 s
+
+    grid, amp = run(built)
+    assert np.all(K2 < 0.75 * grid.predicted[1])          # both well inside the linear limit
+    assert grid.stable[:, 0].all()    # at B = 3 the verdict on that jitter is ragged (seeds)
+    assert np.all(amp[:, 1] > 2 * amp[:, 0]) and np.all(amp[:, 1] > 1.0)   # counts of jitter
+    grid, amp = run(no_counts)
+    assert grid.stable.all() and np.all(amp < 0.2)
 
 
 def test_loop_phases_and_bad_input():

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._args import finite_array, positive
+from ..controllers import OneSidedWall
 from ..measure.verdict import OSCILLATION_CRITERION, trace_oscillations
 from ..models.environments import Hand, PositionProfile
 from ..models.impedance_control import (CascadeGains, force_gain_limit, mass_spring_frequency,
@@ -70,7 +71,9 @@ def linear_options(robot: Robot) -> dict:
     """:func:`~handson_lab.models.impedance_control.cascade_blocks` keywords that match the
     robot: its environment, sample time, the delay, the drive mode, the inductance, and its
     signal chain (force filter, hold). The capture unit's velocity (one encoder count over its
-    period) is not linear: the model reads it as the differenced encoder without the filter."""
+    period) is not linear: the model reads it as the differenced encoder without the filter.
+    What the controller does with the velocity (the wall's filtered damper, ``damper_filter``)
+    is the controller's, not the robot's: :func:`wall_grid` adds it."""
     r = _robot(robot)
     ni, chain = r.nonideal, r.chain
     ts = r.sample_time
@@ -266,7 +269,10 @@ class WallGrid:
         The robot's flexure stiffness (N*m/rad) and lever (m).
     predicted : ndarray
         The linear sampled-data stiffness limit (N/rad) at each damping (``inf``: none in the
-        range; ``nan``: unstable at every stiffness).
+        range; ``nan``: unstable at every stiffness), the damper's filter in the model if the
+        wall had it.
+    filtered : bool
+        Whether the wall's damper read the filtered pulley velocity (as built) or the raw one.
     trace : Trace
         The batch's log, trial ``i*len(damping) + j``.
     """
@@ -279,6 +285,7 @@ class WallGrid:
     kf: float
     Lh: float
     predicted: np.ndarray
+    filtered: bool = True
     trace: Trace = field(repr=False, default=None)
 
     @property
@@ -316,7 +323,7 @@ class WallGrid:
 
 def wall_grid(robot: Robot, stiffness, damping, *, duration: float | None = None,
               seed: int | None = 0, quanta: float = WALL_QUANTA, as_built: bool = True,
-              **criterion) -> WallGrid:
+              filtered: bool = True, **criterion) -> WallGrid:
     """Module 5's virtual wall: ``preset("module5_wall")`` over a grid of stiffness and damping.
 
     Every (stiffness, damping) pair is one trial of a single batch on ``robot`` (its chain set
@@ -339,6 +346,11 @@ def wall_grid(robot: Robot, stiffness, damping, *, duration: float | None = None
         The motor-angle verdict's threshold in encoder counts.
     as_built : bool
         Put the preset's signal chain on the robot (default); False keeps the robot's own.
+    filtered : bool
+        The damper reads the pulley velocity through the original filter 0.004988/(z - 0.995)
+        (default, as built: :class:`~handson_lab.controllers.OneSidedWall`); False: the raw
+        capture-unit velocity. The prediction models the same damper
+        (:func:`~handson_lab.models.impedance_control.cascade_blocks`' ``damper_filter``).
     **criterion :
         Other keywords of :func:`~handson_lab.measure.oscillation_verdict`.
 
@@ -357,7 +369,8 @@ def wall_grid(robot: Robot, stiffness, damping, *, duration: float | None = None
          else positive(duration, "duration"))
     KK, BB = np.meshgrid(K, B, indexing="ij")
     pre = preset("module5_wall", stiffness=KK.ravel(), damping=BB.ravel())
-    tr = simulate(r, pre.controller, 0.0, T, n=KK.size, seed=seed)
+    wall = OneSidedWall(KK.ravel(), BB.ravel(), pre.controller.inner, filtered=filtered)
+    tr = simulate(r, wall, 0.0, T, n=KK.size, seed=seed)
     motor = trace_oscillations(tr, "theta_a", quantum=sensor_quantum(r, "theta_a"),
                                quanta=quanta, **criterion)
     felt = _judge(tr, r, "force", criterion)
@@ -368,7 +381,7 @@ def wall_grid(robot: Robot, stiffness, damping, *, duration: float | None = None
     with np.errstate(divide="ignore", invalid="ignore"):
         contact = np.where(depth > 0, torque / depth, np.nan)
     gains = cascade_gains(pre)
-    opts = linear_options(r)
+    opts = dict(linear_options(r), damper_filter=wall.filtered)
     predicted = []
     for b in B:
         try:
@@ -381,7 +394,7 @@ def wall_grid(robot: Robot, stiffness, damping, *, duration: float | None = None
     return WallGrid(K, B, [motor[i * B.size:(i + 1) * B.size] for i in range(K.size)],
                     [felt[i * B.size:(i + 1) * B.size] for i in range(K.size)],
                     contact.reshape(shape), float(r.params.kf), float(r.params.Lh),
-                    np.array(predicted), tr)
+                    np.array(predicted), wall.filtered, tr)
 
 
 def drive_amplitude(t, y, frequency: float, *, periods: float = 1.0) -> float:

@@ -256,8 +256,8 @@ def _symlog_damping(ax, damping):
 def stable_region_plot(grid, *, original=(50.0, 0.0), title: str | None = None) -> Figure:
     """The wall's stable region over (stiffness, damping): each trial of a
     :class:`~handson_lab.experiments.wall.WallGrid` as a marker (stable, oscillating, felt at
-    the handle), the linear prediction's boundary, the flexure's stiffness kf/Lh and the
-    original set-up."""
+    the handle), the linear prediction's boundary (of the damper the grid ran: filtered or
+    not), the flexure's stiffness kf/Lh and the original set-up."""
     fig, axes = _figure(1, 1, figsize=(8.0, 4.6))
     ax = axes[0, 0]
     K, B = grid.stiffness, grid.damping
@@ -274,7 +274,8 @@ def stable_region_plot(grid, *, original=(50.0, 0.0), title: str | None = None) 
     fin = np.isfinite(pred)
     if fin.any():
         ax.plot(pred[fin], B[fin], "-", color="tab:blue", lw=1.5,
-                label="linear sampled-data limit")
+                label="linear sampled-data limit"
+                + (" (damper filtered, as run)" if grid.filtered else " (damper unfiltered)"))
     if np.any(np.isnan(pred)):
         ax.scatter(np.full(np.isnan(pred).sum(), K[0]), B[np.isnan(pred)], marker="<",
                    color="tab:blue", s=40, label="linear: unstable at every stiffness")

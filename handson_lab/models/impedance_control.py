@@ -255,8 +255,8 @@ def _lowpass(p: ParameterSet, inp: str, out: str, name: str, dt):
 def cascade_blocks(p: ParameterSet = DEVICE, gains: CascadeGains | None = None, law=None, *,
                    environment: Environment | None = None, position: str = "pulley",
                    velocity_filter: bool = True, force_filter: bool = False,
-                   dt: float | None = None, delay: bool = True, hold: int = 1,
-                   hold_phase: str = "sample", drive_compliance: bool = True,
+                   damper_filter: bool = False, dt: float | None = None, delay: bool = True,
+                   hold: int = 1, hold_phase: str = "sample", drive_compliance: bool = True,
                    inductance: bool = True) -> dict:
     """The blocks of Figure 4, each a python-control system with named signals.
 
@@ -279,6 +279,12 @@ def cascade_blocks(p: ParameterSet = DEVICE, gains: CascadeGains | None = None, 
         Pass the force reading through the same filter inside the loop, as the original lab's
         models do (``original-lab.md``: "the filter sits inside the loop"); the block
         ``force_sensor`` turns the plant's ``F`` into ``F_meas`` (a unit gain without it).
+    damper_filter : bool
+        Feed the impedance the measured velocity through the same filter, the block
+        ``damper_filter`` from ``v`` to ``v_d`` (the law's input ``v`` is then wired to
+        ``v_d``): the original wall's damper ("v the filtered pulley velocity",
+        ``original-lab.md``; :class:`~handson_lab.controllers.OneSidedWall`), while the velocity
+        loop keeps ``v``.
     dt : float, optional
         Sample time (s): sampled-data blocks (plant by ZOH, integrators by forward Euler).
     delay : bool
@@ -322,7 +328,12 @@ def cascade_blocks(p: ParameterSet = DEVICE, gains: CascadeGains | None = None, 
     lam = 0.0 if position == "pulley" else 1.0
     blocks["position_sensor"] = control.ss([], [], [], [[1.0, -lam]], inputs=["x_p", "defl"],
                                            outputs=["x"], name="position_sensor", dt=sampled)
-    blocks["impedance"] = law.copy(name="impedance") if hasattr(law, "copy") else law
+    if damper_filter:
+        blocks["damper_filter"] = _lowpass(p, "v", "v_d", "damper_filter", dt)
+        law = control.ss(law.A, law.B, law.C, law.D, outputs=["F_ref"], name="impedance",
+                         inputs=["v_d" if u == "v" else u for u in law.input_labels],
+                         states=law.state_labels or None, dt=sampled)
+    blocks["impedance"] = law.copy(name="impedance")
     if not (isinstance(hold, (int, np.integer)) and hold >= 1) or (hold > 1 and not dt):
         raise ValueError(f"hold must be a whole number of samples >= 1 (sampled blocks only), "
                          f"got {hold!r}")
@@ -574,7 +585,9 @@ def wall_stiffness_limit(p: ParameterSet = DEVICE, gains: CascadeGains | None = 
     stays in it): ``F_ref = -(K x + B v)`` closed around the two inner loops (``gains``), for
     each ``K`` of a log grid over ``stiffness_range`` at the damping ``B`` (N*s/rad); the limit
     as in :func:`force_gain_limit`. ``kwargs`` go to :func:`cascade_blocks` (``environment``:
-    what pushes the handle into the wall; ``position``; ``dt``; the sensors' switches).
+    what pushes the handle into the wall; ``position``; ``dt``; the sensors' switches;
+    ``damper_filter=True``: ``v`` is the filtered ``v_d``, as the original wall's damper reads
+    it; its phase lag turns damping into a spring near the wall's oscillation).
 
     Returns
     -------
@@ -586,11 +599,11 @@ def wall_stiffness_limit(p: ParameterSet = DEVICE, gains: CascadeGains | None = 
         raise ValueError(f"gains must be a CascadeGains, got {gains!r}")
     B = _finite(damping, "damping")
     kwargs.pop("law", None)
+    out = ("x", "v_d" if kwargs.get("damper_filter") else "v")
     if kwargs.get("dt"):
-        phases = loop_phases(p, gains, inputs=("F_cmd",), outputs=("x", "v"), hold=hold,
-                             **kwargs)
+        phases = loop_phases(p, gains, inputs=("F_cmd",), outputs=out, hold=hold, **kwargs)
     else:
-        phases = [cascade_system(p, gains, inputs=("F_cmd",), outputs=("x", "v"), **kwargs)]
+        phases = [cascade_system(p, gains, inputs=("F_cmd",), outputs=out, **kwargs)]
 
     def F_of(k):
         return [[k, B]]
