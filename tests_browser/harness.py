@@ -621,7 +621,8 @@ class NotebookSession:
         return (self.panel_root(cell_index).locator(".widget-slider").nth(k)
                 .locator(".noUi-target").evaluate(
                     """t => { const a = t.noUiSlider, r = a.options.range;
-                              return {min: +r.min, max: +r.max, now: +a.get()}; }"""))
+                              return {min: +r.min, max: +r.max, now: +a.get(),
+                                      step: +(a.options.step || 0)}; }"""))
 
     def readout(self, cell_index: int, k: int) -> str:
         return (self.panel_root(cell_index).locator(".widget-slider").nth(k)
@@ -676,14 +677,18 @@ class NotebookSession:
         return "ArrowLeft" if s["now"] >= s["max"] - 1e-12 else "ArrowRight"
 
     def drag(self, cell_index: int, k: int, dx: float | None = None) -> None:
-        """Drag slider ``k``'s handle a sixth of its track (towards the far end)."""
+        """Drag slider ``k``'s handle a sixth of its track (towards the far end), or one notch
+        and a fifth where its notches lie further apart (a slider of four values)."""
         slider = self.panel_root(cell_index).locator(".widget-slider").nth(k)
         slider.scroll_into_view_if_needed()
         track = slider.locator(".noUi-base").bounding_box()
         hb = self._handle(cell_index, k).bounding_box()
         x, y = hb["x"] + hb["width"] / 2, hb["y"] + hb["height"] / 2
         if dx is None:
-            dx = track["width"] / 6 * (1 if x < track["x"] + track["width"] / 2 else -1)
+            s = self.slider_state(cell_index, k)
+            notch = track["width"] * s["step"] / (s["max"] - s["min"]) if s["step"] else 0.0
+            dx = max(track["width"] / 6, 1.2 * notch) * (
+                1 if x < track["x"] + track["width"] / 2 else -1)
         self.page.mouse.move(x, y)
         self.page.mouse.down()
         self.page.mouse.move(x + dx, y, steps=4)

@@ -328,7 +328,7 @@ class ImpedanceGainView:
         self.stiffness = stiffness
         self.w = np.asarray(omega, float) if omega is not None else np.logspace(-1, 4, 240)
         self.fig = Figure(figsize=(7.0, 3.6))
-        self.fig.subplots_adjust(left=0.11, right=0.97, bottom=0.15, top=0.86)
+        self.fig.subplots_adjust(left=0.11, right=0.94, bottom=0.15, top=0.86)  # room for 10^4
         ax = self.ax = self.fig.add_subplot(1, 1, 1)
         for k, (label, sys) in enumerate(references.items()):
             ax.loglog(self.w, np.abs(response(sys, self.w)), color=_COLORS[k % 10],
