@@ -8,6 +8,7 @@ move looks its run up and redraws the force reading and the voltage through
 chatter gain and the stability limit. Also printed: the one-off cost of the batch.
 """
 
+import os
 import statistics
 import time
 
@@ -32,18 +33,21 @@ def main(moves: int = 25) -> float:
                                             v_max=robot.params.v_max))
     setup = time.perf_counter() - t0
     rng = np.random.default_rng(0)
-    times = []
+    times, cpu = [], []  # wall clock; this process's CPU time (what a move costs, load aside)
     for k in rng.permutation(gains.size)[:moves]:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         panel.sliders["Kp"].value = float(gains[k])
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     med = statistics.median(times)
     print(f"Module 2 force-loop panel (robot grid, {moves} moves): median {med * 1e3:.0f} ms, "
           f"90th percentile {np.percentile(times, 90) * 1e3:.0f} ms, "
-          f"max {max(times) * 1e3:.0f} ms (bar: median <= 100 ms); "
+          f"max {max(times) * 1e3:.0f} ms (bar: median <= 100 ms); CPU median "
+          f"{statistics.median(cpu) * 1e3:.0f} ms, max {max(cpu) * 1e3:.0f} ms; "
           f"batch of {gains.size} runs and first draw {setup * 1e3:.0f} ms")
     return med
 
 
 if __name__ == "__main__":
+    print(f"load average: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
     main()

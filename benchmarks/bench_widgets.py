@@ -9,6 +9,7 @@
 """
 
 import math
+import os
 import statistics
 import time
 
@@ -23,18 +24,23 @@ from handson_lab.widgets import Gain, GainPanel, grid_panel
 
 
 def timed_moves(panel, moves):
-    times = []
+    """Wall-clock and CPU seconds of each move (the CPU time is this process's: on a shared
+    machine it is what the redraw costs, the wall clock also counts the waits for a core)."""
+    times, cpu = [], []
     for name, value in moves:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         panel.sliders[name].value = float(value)
         times.append(time.perf_counter() - t0)
-    return times
+        cpu.append(time.process_time() - c0)
+    return times, cpu
 
 
-def report(what, times):
+def report(what, timed):
+    times, cpu = timed
     print(f"{what} ({len(times)} moves): median {statistics.median(times) * 1e3:.0f} ms, "
           f"90th percentile {np.percentile(times, 90) * 1e3:.0f} ms, "
-          f"max {max(times) * 1e3:.0f} ms (bar: median <= 100 ms)")
+          f"max {max(times) * 1e3:.0f} ms (bar: median <= 100 ms); CPU median "
+          f"{statistics.median(cpu) * 1e3:.0f} ms, max {max(cpu) * 1e3:.0f} ms")
 
 
 def prelab_panel():
@@ -60,6 +66,7 @@ def lab_panel():
 
 
 if __name__ == "__main__":
+    print(f"load average: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
     for what, make in (("pre-lab PD panel", prelab_panel), ("lab PD panel (robot grid)",
                                                             lab_panel)):
         panel, moves = make()

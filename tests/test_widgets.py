@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from handson_lab import plots, views
+from handson_lab import plots, views, widgets
 from handson_lab.widgets import (MAX_PRESSES, Gain, GainPanel, GainSlider, gain_panel,
                                  grid_panel, is_headless)
 
@@ -207,3 +207,95 @@ def test_a_move_redraws_once():
     panel.sliders["k"].slider.value = 10  # notch 10: 3.0
     panel.set(k=7.3)
     assert draws == [2.0, 3.0, 7.3]
+
+
+# --- rendering: what a move costs, and that it draws what matplotlib draws ---------------------
+
+def _pixels(png):
+    """RGBA pixels of PNG bytes (decoded by Pillow, not by the code under test)."""
+    import io
+
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGBA")).astype(int)
+
+
+def _matplotlib_png(fig, dpi):
+    """The same figure saved by matplotlib's own Agg canvas and Pillow's PNG writer."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    old = fig.canvas
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    fig.set_canvas(old)
+    return buf.getvalue()
+
+
+def _texty_figure(facecolor="white"):
+    """Text of every kind a panel draws: rotated, several lines, non-ASCII, mathtext, legends,
+    not antialiased, at fractional positions."""
+    fig = Figure(figsize=(6.3, 2.7), facecolor=facecolor)
+    ax = fig.subplots()
+    ax.plot([1, 10, 100], [0.3, -2.5, 7.7], label="ω response (rad/s)")
+    ax.axhline(1.0, ls="--", label="−3 dB level")
+    ax.set_xscale("log")  # mathtext tick labels, 10^k
+    ax.set_xlabel("frequency ω (rad/s)")
+    ax.set_ylabel("magnitude |T| (dB)")
+    ax.set_title("Kp = 0.490 V/rad\novershoot 4.3 %, rise 21.7 ms", fontsize=9)
+    ax.text(0.333, 0.617, "unstable", transform=ax.transAxes, color="tab:red", rotation=30)
+    ax.text(0.05, 0.1, "plain", transform=ax.transAxes, antialiased=False)
+    ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+@pytest.mark.parametrize("dpi", [72, 97])
+def test_a_panel_image_is_the_image_matplotlib_draws(dpi):
+    fig = _texty_figure()
+    reference = _pixels(_matplotlib_png(fig, dpi))
+    for _ in range(2):  # drawn, then from the cache of text rasters
+        image = _pixels(widgets.render_png(fig, dpi))
+        assert image.shape == reference.shape
+        # Where two glyphs overlap (rotated text: 19 pixels of "unstable" here) their blend
+        # is rounded once, not twice: a few levels of 255; one level elsewhere at most.
+        diff = np.abs(image - reference).max(axis=-1)
+        assert diff.max() <= 6 and np.count_nonzero(diff > 1) < 1e-3 * diff.size
+
+
+def test_a_transparent_figure_keeps_its_alpha():
+    fig = _texty_figure(facecolor="none")
+    image, reference = (_pixels(widgets.render_png(fig, 72)),
+                        _pixels(_matplotlib_png(fig, 72)))
+    assert reference[..., 3].min() == 0  # the figure is see-through somewhere
+    diff = np.abs(image - reference).max(axis=-1)
+    assert diff.max() <= 6 and np.count_nonzero(diff > 1) < 1e-3 * diff.size
+
+
+def test_a_redraw_rasterizes_only_the_texts_it_has_not_drawn_before(monkeypatch):
+    fig = _texty_figure()
+    widgets.render_png(fig, 72)
+    drawn = []
+    rasterize = widgets._PanelRenderer._rasterize
+    monkeypatch.setattr(widgets._PanelRenderer, "_rasterize",
+                        lambda self, s, *a: drawn.append(s) or rasterize(self, s, *a))
+    first = widgets.render_png(fig, 72)
+    assert drawn == []  # nothing changed: every text from the cache
+    assert widgets.render_png(fig, 72) == first
+    fig.axes[0].set_title("Kp = 0.611 V/rad", fontsize=9)
+    widgets.render_png(fig, 72)
+    assert drawn == ["Kp = 0.611 V/rad"]
+
+
+def test_a_pyplot_figure_gets_its_canvas_back():
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0])
+    canvas = fig.canvas
+    try:
+        assert widgets.render_png(fig, 72).startswith(b"\x89PNG")
+        assert fig.canvas is canvas and plt.fignum_exists(fig.number)
+    finally:
+        plt.close(fig)
