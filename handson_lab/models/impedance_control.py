@@ -8,8 +8,9 @@ velocity, the 1 kHz hold of the force reading) for the lab's stability limits.
 
 Blocks (:func:`cascade_blocks`), inputs -> output: ``plant`` V (and the environment's) -> x_p,
 w_p, defl, F, tau, theta_h; ``velocity_sensor`` w_p (x_p when sampled) -> v;
-``position_sensor`` x_p, defl -> x; ``impedance`` x, v -> F_ref; ``force_sensor`` F -> F_meas
-(the filter, if on); ``force_hold`` F_meas -> F_fb; ``force_error`` F_ref + F_cmd - F_fb -> e_F;
+``position_sensor`` x_p, defl -> x; ``damper_filter`` v -> v_d (if on); ``impedance`` x, v (or
+v_d) -> F_ref; ``force_sensor`` F -> F_meas (the filter, if on); ``force_hold`` F_meas -> F_fb;
+``force_error`` F_ref + F_cmd - F_fb -> e_F;
 ``force_controller`` e_F -> w_ref (PI, (rad/s)/N); ``velocity_error`` w_ref + w_cmd - v -> e_v;
 ``velocity_controller`` e_v -> V (PI, V/(rad/s); sampled, V_cmd, then ``delay`` -> V).
 
