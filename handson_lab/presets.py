@@ -137,10 +137,13 @@ def _module4_pulse(kp=15.0, amplitude=5.0, gain=20.0):
                 disturbance=lambda t: pulse(t, amplitude=amplitude, gain=gain))
 
 
-def _module5_wall(stiffness=50.0, damping=0.0, force_kp=5.0, velocity_kp=15.0, velocity_ki=20.0):
+def _module5_wall(stiffness=50.0, damping=0.0, force_kp=5.0, velocity_kp=15.0, velocity_ki=20.0,
+                  filtered=True):
+    # filtered: the damper reads the pulley velocity through the original filter, as built
     return dict(title="Module 5 virtual wall: one-sided spring into force P and velocity PI",
                 controller=OneSidedWall(stiffness, damping,
-                                        _cascade(force_kp, velocity_kp, velocity_ki)),
+                                        _cascade(force_kp, velocity_kp, velocity_ki),
+                                        filtered=bool(filtered)),
                 chain=SignalChain.as_built(),
                 gains={"stiffness": (stiffness, "N/rad"), "damping": (damping, "N*s/rad"),
                        "force_kp": (force_kp, "(rad/s)/N"),
@@ -199,6 +202,8 @@ def preset(name: str, **gains) -> Preset:
         raise ValueError(f"preset {name!r} has no gain {', '.join(map(repr, bad))}; "
                          f"its gains: {', '.join(known)}")
     for g, v in gains.items():
+        if isinstance(v, bool):
+            continue
         arr = np.asarray(v, dtype=float) if not isinstance(v, str) else None
         if arr is None or not np.all(np.isfinite(arr)):
             raise ValueError(f"gain {g} of preset {name!r} must be finite, got {v!r}")
