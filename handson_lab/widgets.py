@@ -130,29 +130,27 @@ def _as_gain(name, spec) -> Gain:
 
 
 #: Text rasters drawn by panels, kept across redraws and figures: (string, font, size, dpi,
-#: angle, antialiasing, hinting, sub-pixel offset) -> (coverage mask, left, top).
+#: angle, antialiasing, hinting, place within a pixel) -> (coverage mask, left, top).
 _TEXT_RASTERS: dict = {}
 #: Text extents (width, height, descent in px) by (string, font, dpi, hinting).
 _TEXT_METRICS: dict = {}
 #: Ascent, descent and line gap (px) of a font by (font, dpi).
 _FONT_HEIGHTS: dict = {}
 _TEXT_CACHE_SIZE = 8192  # entries of each cache; a full cache starts again empty
-#: Sub-pixel steps at which a cached text may sit: FreeType places glyphs in 1/64 px, so a
-#: text is drawn where matplotlib draws it (to a rounding of one glyph position in 1/64 px).
-_TEXT_SUBPIXEL = 64
 
 
 class _PanelRenderer(RendererAgg):
     """An Agg renderer that keeps what it has rasterized of each text.
 
-    Drawing text is most of a panel's redraw: laying out each string and rendering each
-    glyph (matplotlib does both again on every draw). This renderer keeps the text's coverage
-    (one mask per string, font, size, angle and position within a pixel) and its
-    extents, so that a redraw pays for new strings only: a title that changes, a tick label not
-    seen before. The masks are blended by Agg as matplotlib blends its glyphs, at the same
-    places: the image differs from matplotlib's by at most one level of 255 in a pixel. Mathtext and TeX are drawn by
-    matplotlib as usual, as is text on a matplotlib whose glyph interface is not the one known
-    here (3.11: ``FT2Font._layout`` and ``_render_glyph``).
+    Drawing text is most of a panel's redraw: laying out each string and rendering each glyph
+    (matplotlib does both again on every draw). This renderer keeps each text's coverage (one
+    mask per string, font, size, angle and place within a pixel) and its extents, so that a
+    redraw pays for new texts only: a title that changes, a tick label at a new place. A mask
+    holds the glyphs as matplotlib renders and places them, and Agg blends it as it blends
+    glyphs: the image is matplotlib's to one level of 255 (a few levels where the glyphs of a
+    rotated text overlap). Mathtext and TeX are drawn by matplotlib as usual, as is all text
+    on a matplotlib whose glyph interface is not the one known here (3.11:
+    ``FT2Font._layout``, ``_set_transform`` and ``_render_glyph``).
     """
 
     _glyph_api = all(hasattr(FT2Font, name) for name in ("_layout", "_render_glyph",
@@ -198,7 +196,7 @@ class _PanelRenderer(RendererAgg):
         language = mtext.get_language() if mtext is not None else None
         up = self.height - y  # FreeType's y is upwards
         xi, yi = math.floor(x), math.floor(up)
-        fx, fy = round((x - xi) * _TEXT_SUBPIXEL), round((up - yi) * _TEXT_SUBPIXEL)
+        fx, fy = x - xi, up - yi  # where within its pixel: the glyphs' antialiasing
         aa = bool(gc.get_antialiased())
         key = (s, hash(prop), self.dpi, angle, aa, mpl.rcParams["text.hinting"],
                None if features is None else tuple(features), language, fx, fy)
@@ -207,8 +205,7 @@ class _PanelRenderer(RendererAgg):
             if len(_TEXT_RASTERS) >= _TEXT_CACHE_SIZE:
                 _TEXT_RASTERS.clear()
             found = _TEXT_RASTERS[key] = self._rasterize(
-                s, prop, angle, aa, features, language, fx / _TEXT_SUBPIXEL,
-                fy / _TEXT_SUBPIXEL)
+                s, prop, angle, aa, features, language, fx, fy)
         mask, left, top = found
         if mask is not None:
             # draw_text_image's y is downwards, to the mask's bottom side (as matplotlib's).
