@@ -260,8 +260,12 @@ def test_pd_chatter_gain_is_the_gain_search_with_the_labs_protocol():
     r = Robot(environment=Free())
     kd = 4.6e-3
     found = pd_chatter_gain(r, kd)
+    # the lab's verdict written out: the motor angle, three windows of 0.1 s, the default's rate
+    # of dying away (half in the 1 s its three 0.5 s windows span) over the 0.2 s these span
     by_hand = gain_search(r, lambda k: PD(k, kd), np.geomspace(10.0, 3000.0, 21),
-                          reference=2 * math.pi, duration=0.4, refine=5)
+                          reference=2 * math.pi, duration=0.4, refine=5,
+                          criterion="oscillation", signals=("theta_a",), window=0.1,
+                          decay=0.5 ** (0.2 / 1.0))
     assert found.limit == by_hand.limit and found.last_stable == by_hand.last_stable
     assert found.ties(by_hand) and by_hand.ties(found)
     # a bracket wholly above it does not tie with it
@@ -277,3 +281,85 @@ def test_step_result_plots_its_trace():
     fig = res.plot("a step", trial=1)
     assert len(fig.axes) == 2
     assert any(res.verdicts[1].status in t.get_text() for ax in fig.axes for t in ax.texts)
+
+
+# -- Module 1's protocol: the tuning rule, the oscillation verdict, the sweeps ------------------
+def test_fastest_settling_is_the_tuning_rule_read_by_hand():
+    from handson_lab.experiments.step import LAB_PD_VERDICT
+
+    r = Robot(environment=Free())
+    kp, kd = np.array([1.0, 3.0, 30.0, 300.0]), np.array([1e-3, 4.6e-3, 1e-3, 1e-3])
+    res = step_test(r, PD(kp, kd), 2 * math.pi, duration=0.4, **LAB_PD_VERDICT)
+    count = r.encoder_step
+    # by hand: each trial's encoder trace, its peak and when it last left the settling band
+    y, t = res.y, res.t
+    band = np.maximum(0.02 * 2 * math.pi, 1.5 * count)
+    passing = []
+    for k in range(kp.size):
+        outside = np.flatnonzero(np.abs(y[k] - 2 * math.pi) > band)
+        settles = t[outside[-1] + 1] if outside.size and outside[-1] + 1 < t.size else (
+            math.inf if outside.size else 0.0)
+        if (y[k].max() - 2 * math.pi <= count and math.isfinite(settles)
+                and not res.verdicts[k].unstable):
+            passing.append((settles, k))
+    assert passing
+    assert res.fastest_settling(count) == min(passing)[1]
+    with pytest.raises(ValueError, match="overshoot"):
+        res.fastest_settling(-1.0)
+    with pytest.raises(ValueError, match="no trial"):
+        step_test(r, PD(300.0, 1e-5), 2 * math.pi, duration=0.4,
+                  **LAB_PD_VERDICT).fastest_settling(count)
+
+
+def test_pd_chatter_gain_brackets_the_linear_sampled_data_limit():
+    # the linear robot (every nonlinearity off) against python-control's z-plane model of the
+    # same loop: the plant with a zero-order hold, the one-sample delay, the filtered difference
+    import control
+
+    from handson_lab import analysis, models
+    from handson_lab.robot import Nonidealities
+
+    kd = 1.36e-3
+    r = Robot(environment=Free(), nonideal=Nonidealities.linear())
+    ts = r.sample_time
+    z = control.tf([1, 0], [1], ts)
+    a, b = r.velocity_filter()
+    plant = control.c2d(models.sea_plant_ss(r.params, Free())[0, 0], ts, "zoh")
+    speed = b / (z - a) * (z - 1) / (ts * z)
+    predicted = analysis.critical_gain(control.feedback(plant / z, kd * speed)).gain
+    found = pd_chatter_gain(r, kd)
+    assert found.last_stable / 1.02 <= predicted <= 1.02 * found.limit
+    assert found.verdicts[list(found.gains).index(found.limit)].status == "oscillating"
+    # the ripple criterion, asked for by name, is the search of earlier editions
+    ripple = pd_chatter_gain(r, kd, criterion="ripple")
+    assert all(v.status in ("stable", "chattering", "saturated", "diverged")
+               for v in ripple.verdicts)
+    with pytest.raises(ValueError, match="criterion"):
+        pd_chatter_gain(r, kd, criterion="loud")
+
+
+def test_a_buzz_below_two_counts_is_no_oscillation_but_the_ripple_test_sees_it():
+    # with the delay off, past its linear limit the loop limit-cycles against the supply at a
+    # frequency where the motor swings by less than two encoder counts
+    from handson_lab.device import IDENTIFIED_DEVICE
+    from handson_lab.experiments.step import LAB_PD_VERDICT
+
+    r = Robot(IDENTIFIED_DEVICE, Free()).replace(computation_delay=False)
+    found = pd_chatter_gain(r, 1.36e-3)
+    assert math.isinf(found.limit) and found.last_stable == found.gains[-1]
+    res = step_test(r, PD(found.gains[-1], 1.36e-3), 2 * math.pi, duration=0.4)
+    assert res.verdicts[0].status == "saturated"
+    osc = step_test(r, PD(found.gains[-1], 1.36e-3), 2 * math.pi, duration=0.4,
+                    **LAB_PD_VERDICT).verdicts[0]
+    assert osc.status == "stable" and osc.frequency > 100
+    assert 0.5 * osc.threshold < osc.amplitude < osc.threshold
+
+
+def test_module1_bandwidths_checks_its_gains():
+    from handson_lab.experiments import module1_bandwidths
+
+    for bad in ((1.0,), (1.0, -2e-3), (1.0, math.nan), "fast"):
+        with pytest.raises(ValueError, match="gains|Kp|Kd"):
+            module1_bandwidths(gains=bad, velocity=False)
+    with pytest.raises(ValueError, match="robot"):
+        module1_bandwidths(robot="the real one", gains=(1.0, 1e-3))

@@ -470,50 +470,50 @@ class Module1Bandwidths:
                          labels[:len(sweeps)], **kwargs)
 
 
-def module1_bandwidths(*, velocity: bool = True, seed: int | None = 0) -> Module1Bandwidths:
+def module1_bandwidths(*, robot: Robot | None = None, gains: tuple[float, float] | None = None,
+                       velocity: bool = True, seed: int | None = 0) -> Module1Bandwidths:
     """Module 1's position bandwidth as notebook 01 measures it, and its velocity bandwidth.
 
-    The position loop is Module 1's: Lab 1's tuning (the fastest 2 % settling among PD gains on
-    a 16 x 16 geometric grid whose one-revolution step overshoots by at most one encoder count
-    and which the chatter test calls stable, handle free), then Lab 3's sweep of the tuned loop
-    (A = pi rad of the motor, bias 0, the original 0.5-12 Hz then 13-40 Hz). The velocity loop
-    is the original Module 1 velocity Bode test (:func:`~handson_lab.presets.preset`
-    ``"module1_velocity"``: PI 8/40 on the gear-output velocity, A = 15 rad/s, 0.5-20 Hz, the
-    motor detached, as :func:`handson_lab.calibration.predict_specs` runs it).
+    On ``robot`` (default: identified on the real logs, ``Robot(IDENTIFIED_DEVICE, Free())``):
+    Lab 1's tuning, unless ``gains = (Kp, Kd)`` (V/rad, V*s/rad) are given (the grid
+    ``LAB_PD_KP_GRID`` x ``LAB_PD_KD_GRID`` of :mod:`~handson_lab.experiments.step` judged by
+    its ``LAB_PD_VERDICT``, then :meth:`~handson_lab.experiments.StepResult.fastest_settling`
+    with one encoder count of overshoot); Lab 3's sweep of that PD (A = pi rad of the motor,
+    the original 0.5-12 Hz then 13-40 Hz, the encoder angle fitted); and, with ``velocity``,
+    the original velocity Bode test as built (``preset("module1_velocity")``: PI 8/40 on the
+    gear-output velocity, A = 15 rad/s, 0.5-20 Hz, the motor detached, as
+    :func:`handson_lab.calibration.predict_specs` runs it). ``seed``: the sensor noise's.
 
-    Parameters
-    ----------
-    velocity : bool
-        Also run the velocity test.
-    seed : int or None
-        Sensor-noise seed.
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not two positive numbers, or no pair of the grid passes the tuning.
     """
     from ..controllers import PD
+    from ..device import IDENTIFIED_DEVICE
     from ..measure.sweep import LAB_FREQUENCIES as F12
     from ..models.environments import Free
-    from .step import LAB_PD_STEP, step_test
+    from .step import (LAB_PD_DURATION, LAB_PD_KD_GRID, LAB_PD_KP_GRID, LAB_PD_STEP,
+                       LAB_PD_VERDICT, step_test)
     from .sweep import sine_sweep
 
-    robot = Robot(environment=Free())
-    step = LAB_PD_STEP
-    count = robot.encoder_step
-    kp_grid = np.geomspace(0.3, 300, 16)
-    kd_grid = np.geomspace(1e-5, 1e-1, 16)
-    KP, KD = (g.ravel() for g in np.meshgrid(kp_grid, kd_grid, indexing="ij"))
-    grid = step_test(robot, PD(KP, KD), step, duration=0.3)
-    ok = [k for k in range(KP.size)
-          if not grid.verdicts[k].unstable and grid.metrics[k].peak - step <= count
-          and math.isfinite(grid.metrics[k].settling_time)]
-    if not ok:
-        raise RuntimeError("no PD pair of Module 1's grid passes its tuning criterion")
-    best = min(ok, key=lambda k: grid.metrics[k].settling_time)
-    kp, kd = float(KP[best]), float(KD[best])
+    robot = Robot(IDENTIFIED_DEVICE, Free()) if robot is None else robot
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
+    if gains is None:
+        KP, KD = (g.ravel() for g in np.meshgrid(LAB_PD_KP_GRID, LAB_PD_KD_GRID, indexing="ij"))
+        grid = step_test(robot, PD(KP, KD), LAB_PD_STEP, duration=LAB_PD_DURATION, seed=seed,
+                         **LAB_PD_VERDICT)
+        best = grid.fastest_settling(robot.encoder_step)
+        kp, kd = float(KP[best]), float(KD[best])
+    elif np.shape(gains) != (2,):
+        raise ValueError(f"gains must be (Kp, Kd), got {gains!r}")
+    else:
+        kp, kd = (positive(float(g), n) for g, n in zip(finite_array(gains, "gains"), ("Kp", "Kd")))
     freqs = list(F12) + list(np.arange(13.0, 41.0))
     position = sine_sweep(robot, PD(kp, kd), math.pi, 0.0, frequencies=freqs,
                           signal="theta_a_meas", seed=seed)
-    vel = None
-    if velocity:
-        vel = _velocity_test(seed)
+    vel = _velocity_test(robot, seed) if velocity else None
     return Module1Bandwidths(position, vel, kp, kd)
 
 
@@ -522,15 +522,16 @@ def module1_bandwidths(*, velocity: bool = True, seed: int | None = 0) -> Module
 _VELOCITY_TEST_AMPLITUDE = 15.0
 
 
-def _velocity_test(seed):
-    """The original Module 1 velocity Bode test on the virtual robot: ``preset("module1_velocity")``
-    on the detached motor, A = 15 rad/s, bias 0, 0.5 to 20 Hz."""
+def _velocity_test(robot: Robot, seed):
+    """The original Module 1 velocity Bode test on ``robot`` with its motor detached:
+    ``preset("module1_velocity")`` (its signal chain put on the robot), A = 15 rad/s, bias 0,
+    0.5 to 20 Hz."""
     from ..models.environments import Detached
     from ..presets import preset
     from .sweep import sine_sweep
 
     p = preset("module1_velocity")
-    return sine_sweep(p.robot(Robot(environment=Detached())), p.controller,
+    return sine_sweep(p.robot(robot.replace(environment=Detached())), p.controller,
                       _VELOCITY_TEST_AMPLITUDE, frequencies=tuple(0.5 * k for k in range(1, 41)),
                       signal="velocity_meas", seed=seed)
 

@@ -1,10 +1,18 @@
 """Step tests of the virtual robot, and the searches for the gain where a loop stops being stable.
 
 A step test (:func:`step_test`) runs one trial per gain of a batch and reads each response with
-:func:`handson_lab.measure.response_metrics` and :func:`handson_lab.measure.classify_run`. A
-gain search (:func:`gain_search`) runs a list of gains and reports where the verdict first says
-"not stable"; Module 1's lab 2 uses it on a PD position loop (:func:`pd_chatter_gain`), Modules 2
+:func:`handson_lab.measure.response_metrics` and a verdict: by default the voltage-ripple
+criterion :func:`handson_lab.measure.classify_run`, with ``criterion="oscillation"`` the
+oscillation of a physical output (:func:`handson_lab.measure.oscillation_verdict`). A gain
+search (:func:`gain_search`) runs a list of gains and reports where the verdict first says "not
+stable"; Module 1's lab 2 uses it on a PD position loop (:func:`pd_chatter_gain`), Modules 2
 and 3 on a force loop (:mod:`handson_lab.experiments.force`).
+
+Module 1's protocol lives here once, for notebook 01 and for what Module 6 compares with
+(:func:`handson_lab.experiments.module1_bandwidths`): lab 1's gain grid
+(:data:`LAB_PD_KP_GRID` x :data:`LAB_PD_KD_GRID`) and its tuning rule
+(:meth:`StepResult.fastest_settling`), lab 2's ladder (:data:`LAB_PD_GAINS`), and the verdict
+both judge by (:data:`LAB_PD_VERDICT`: the motor angle oscillating, against one encoder count).
 
 >>> from handson_lab.controllers import PD
 >>> from handson_lab.robot import Free, Robot
@@ -17,19 +25,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Callable
 
 import numpy as np
 
 from .._args import finite_array, positive
 from ..measure.step import StepMetrics, response_metrics
-from ..measure.verdict import RunVerdict, classify_trials
+from ..measure.verdict import OSCILLATION_CRITERION, RunVerdict, classify_trials
 from ..robot.engine import simulate
 from ..robot.signals import Trace
 from ..robot.virtual import Robot
 
 __all__ = ["StepResult", "step_test", "GainSearch", "gain_search", "pd_chatter_gain",
-           "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION"]
+           "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION", "LAB_PD_KP_GRID", "LAB_PD_KD_GRID",
+           "LAB_PD_VERDICT"]
 
 
 @dataclass
@@ -45,7 +55,8 @@ class StepResult:
     metrics : list of StepMetrics
         Per trial (:func:`handson_lab.measure.response_metrics`).
     verdicts : list of RunVerdict
-        Per trial (:func:`handson_lab.measure.classify_run`).
+        Per trial (:func:`handson_lab.measure.classify_run`, or with ``criterion="oscillation"``
+        an :class:`~handson_lab.measure.OscillationVerdict`).
     v_max : float
         The robot's supply limit (V), for the plot.
     """
@@ -70,6 +81,28 @@ class StepResult:
     def target(self) -> float:
         """The step's size (the reference after the step)."""
         return float(self.trace.reference[0, -1])
+
+    def fastest_settling(self, overshoot: float) -> int:
+        """Module 1's tuning rule: the trial with the fastest settling time (into the band of
+        :func:`~handson_lab.measure.response_metrics`) among those whose verdict is stable and
+        whose peak passes the target by at most ``overshoot`` (the response's unit; lab 1 allows
+        one encoder count, the least overshoot the encoder can show).
+
+        Raises
+        ------
+        ValueError
+            If ``overshoot`` is negative, or no trial passes.
+        """
+        if not (math.isfinite(overshoot) and overshoot >= 0):
+            raise ValueError(f"overshoot must be a number >= 0, got {overshoot!r}")
+        target = self.target
+        ok = [k for k, (m, v) in enumerate(zip(self.metrics, self.verdicts))
+              if not v.unstable and math.copysign(1.0, target) * (m.peak - target) <= overshoot
+              and math.isfinite(m.settling_time)]
+        if not ok:
+            raise ValueError(f"no trial is stable, overshoots by at most {overshoot:.4g} and "
+                             "settles")
+        return min(ok, key=lambda k: self.metrics[k].settling_time)
 
     def trial(self, k: int) -> "StepResult":
         """Trial ``k`` alone (for plotting one response of a batch)."""
@@ -102,7 +135,8 @@ def _resolution(robot: Robot, signal: str) -> float:
 
 def step_test(robot: Robot, controller, step: float, *, duration: float = 1.0,
               signal: str = "theta_a_meas", t_step: float = 0.0, n: int | None = None,
-              seed: int | None = 0, band: float = 0.02, **classify_kw) -> StepResult:
+              seed: int | None = 0, band: float = 0.02, criterion: str = "ripple",
+              **classify_kw) -> StepResult:
     """Step the reference from 0 to ``step`` at ``t_step`` and read the response.
 
     Parameters
@@ -126,16 +160,28 @@ def step_test(robot: Robot, controller, step: float, *, duration: float = 1.0,
         Sensor-noise seed.
     band : float
         Settling band (fraction of the step).
+    criterion : {"ripple", "oscillation"}
+        The verdict: ``"ripple"``, :func:`~handson_lab.measure.classify_run` on the voltage;
+        ``"oscillation"``, :func:`~handson_lab.measure.oscillation_verdict` on a physical
+        output against one step of its sensor (see :func:`_verdicts`).
     **classify_kw :
-        Passed to :func:`~handson_lab.measure.classify_run` (``window``, ``chatter_rms``, ...).
+        Passed to that verdict: :func:`~handson_lab.measure.classify_run`'s (``window``,
+        ``chatter_rms``, ...), or :func:`~handson_lab.experiments.oscillation_verdicts`'
+        (``signals``, ``window``, ...).
 
     Returns
     -------
     StepResult
+
+    See Also
+    --------
+    control.step_response : the step response of a linear model, which this measures on the
+        robot instead (saturation, friction, quantization and all).
     """
     if not math.isfinite(step) or step == 0:
         raise ValueError(f"step must be a nonzero finite number, got {step!r}")
     duration = positive(duration, "duration")
+    _check_criterion(criterion)
     if not 0 <= t_step < duration:
         raise ValueError(f"t_step must be in [0, duration), got {t_step!r}")
     step_value = float(step)
@@ -145,9 +191,35 @@ def step_test(robot: Robot, controller, step: float, *, duration: float = 1.0,
     res = _resolution(robot, signal)
     metrics = [response_metrics(tr.t, y[b], step_value, initial=0.0, t_step=t_step, band=band,
                                 resolution=res) for b in range(tr.n_trials)]
-    verdicts = classify_trials(tr.t, tr.command, tr.voltage, tr.diverged_at,
-                               v_max=robot.params.v_max, **classify_kw)
+    verdicts = _verdicts(robot, tr, criterion, signal, classify_kw)
     return StepResult(tr, signal, metrics, verdicts, robot.params.v_max)
+
+
+#: The physical output behind a measured signal: what the oscillation verdict judges when a step
+#: test or a search reads ``signal``.
+_PHYSICAL = {"theta_a_meas": "theta_a", "force_meas": "force"}
+
+
+def _check_criterion(criterion) -> str:
+    from .force import CRITERIA          # here: force builds on this module
+
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+    return criterion
+
+
+def _verdicts(robot: Robot, trace: Trace, criterion: str, signal: str, kw: dict) -> list:
+    """One verdict per trial: the voltage ripple (``"ripple"``) or the oscillation of a physical
+    output (``"oscillation"``; by default the output behind ``signal``, the true motor angle for
+    the encoder's ``theta_a_meas``, judged against its sensor's step)."""
+    from .force import oscillation_verdicts
+
+    if _check_criterion(criterion) == "ripple":
+        return classify_trials(trace.t, trace.command, trace.voltage, trace.diverged_at,
+                               v_max=robot.params.v_max, **kw)
+    kw = dict(kw)
+    kw.setdefault("signals", (_PHYSICAL.get(signal, signal),))
+    return oscillation_verdicts(robot, trace, **kw)
 
 
 @dataclass
@@ -184,13 +256,16 @@ class GainSearch:
 
 def gain_search(robot: Robot, make_controller: Callable[[np.ndarray], object], gains,
                 *, reference: float = 1.0, duration: float = 0.5, refine: int = 0,
-                seed: int | None = 0, **classify_kw) -> GainSearch:
+                seed: int | None = 0, criterion: str = "ripple", signal: str = "theta_a_meas",
+                **classify_kw) -> GainSearch:
     """Find the gain where chatter or instability begins, by experiment.
 
     Every gain is run as one trial of a single batch: a step of the reference to ``reference``
-    at t = 0, ``duration`` seconds long, classified by :func:`~handson_lab.measure.classify_run`
-    (the stated criterion: diverged, saturated over the final window, or voltage ripple above
-    ``chatter_rms``).
+    at t = 0, ``duration`` seconds long, judged by the ``criterion``: by default
+    :func:`~handson_lab.measure.classify_run` (diverged, saturated over the final window, or
+    voltage ripple above ``chatter_rms``); with ``"oscillation"``,
+    :func:`~handson_lab.measure.oscillation_verdict` on the physical output behind ``signal``
+    (diverged, or a sustained tone of it above its sensor's step).
 
     Parameters
     ----------
@@ -208,8 +283,14 @@ def gain_search(robot: Robot, make_controller: Callable[[np.ndarray], object], g
         stable gain and the limit, and report the refined pair.
     seed : int or None
         Sensor-noise seed.
+    criterion : {"ripple", "oscillation"}
+        As for :func:`step_test`.
+    signal : str
+        The measured signal whose physical output the oscillation criterion judges (the
+        encoder's ``"theta_a_meas"``: the true motor angle; ``"force_meas"``: the flexure's
+        force); unused by the ripple criterion.
     **classify_kw :
-        Passed to :func:`~handson_lab.measure.classify_run`.
+        Passed to the verdict, as for :func:`step_test`.
 
     Returns
     -------
@@ -232,9 +313,9 @@ def gain_search(robot: Robot, make_controller: Callable[[np.ndarray], object], g
         if tr.n_trials != gs.size:
             raise ValueError("make_controller(gains) must use the gains array as its gain "
                              "(one trial per gain)")
-        return classify_trials(tr.t, tr.command, tr.voltage, tr.diverged_at,
-                               v_max=robot.params.v_max, **classify_kw)
+        return _verdicts(robot, tr, criterion, signal, classify_kw)
 
+    _check_criterion(criterion)
     verdicts = run(g)
     limit, last = _limit_of(g, verdicts)
     if refine and math.isfinite(limit) and math.isfinite(last):
@@ -259,20 +340,44 @@ def _limit_of(g: np.ndarray, verdicts: list[RunVerdict]) -> tuple[float, float]:
 
 #: Module 1's lab 2 search: the proportional gains tried (V/rad, motor side; 0.12 decades
 #: apart, wide enough to bracket every limit of the notebook's non-ideality table), the step
-#: (one motor revolution, rad) and the seconds per trial.
+#: (one motor revolution, rad) and the seconds per trial (lab 1's grid runs as long).
 LAB_PD_GAINS = tuple(np.geomspace(10.0, 3000.0, 21))
 LAB_PD_STEP = 2.0 * math.pi
 LAB_PD_DURATION = 0.4
+
+#: Module 1's lab 1 grid: proportional gains (V/rad) 0.2 decades apart and derivative gains
+#: (V*s/rad, on the filtered speed estimate) 4/15 of a decade apart, 16 x 16 pairs, each pair
+#: one trial of one batch (trial ``i * 16 + j`` for ``LAB_PD_KP_GRID[i]``,
+#: ``LAB_PD_KD_GRID[j]``).
+LAB_PD_KP_GRID = tuple(np.geomspace(0.3, 300.0, 16))
+LAB_PD_KD_GRID = tuple(np.geomspace(1e-5, 1e-1, 16))
+
+_LAB_PD_WINDOW = 0.1
+
+#: Module 1's verdict on a PD position loop, for :func:`step_test` and :func:`gain_search`
+#: (``**LAB_PD_VERDICT``): the *true* motor angle oscillates (a sustained tone of at least two
+#: encoder counts, :func:`~handson_lab.measure.oscillation_verdict`) in each of the last three
+#: windows of 0.1 s, the last 0.3 s of a :data:`LAB_PD_DURATION` run. 0.1 s windows judge tones
+#: from 50 Hz (five cycles a window); the loop's oscillation at its limit is faster (the linear
+#: sampled-data loop's crossing, about 160 Hz at lab 1's gains; notebook 01 prints it), and the
+#: step's transient is over within the first 0.1 s. Windows five times shorter than the
+#: verdict's default span a fifth of its time, so ``decay`` is the default's rate over that
+#: span, ``0.5**(1/5)`` = 0.87: a tone that would halve within a second is dying away.
+LAB_PD_VERDICT = MappingProxyType({
+    "criterion": "oscillation", "signals": ("theta_a",), "window": _LAB_PD_WINDOW,
+    "decay": OSCILLATION_CRITERION["decay"] ** (_LAB_PD_WINDOW / OSCILLATION_CRITERION["window"])})
 
 
 def pd_chatter_gain(robot: Robot, kd: float, *, kp_grid=LAB_PD_GAINS, step: float = LAB_PD_STEP,
                     duration: float = LAB_PD_DURATION, refine: int = 5, seed: int | None = 0,
                     **classify_kw) -> GainSearch:
-    """Module 1's lab 2: where the PD position loop, its ``kd`` fixed, starts to chatter.
+    """Module 1's lab 2: where the PD position loop, its ``kd`` fixed, starts to oscillate.
 
     :func:`gain_search` over ``kp_grid`` with ``PD(kp, kd)`` on the encoder angle: each gain
     steps the reference by ``step`` (rad of the motor) for ``duration`` seconds, judged by
-    :func:`~handson_lab.measure.classify_run`; then ``refine`` gains between the last stable
+    Module 1's verdict :data:`LAB_PD_VERDICT` (the true motor angle oscillating by two encoder
+    counts or more; ``criterion="ripple"`` judges the voltage ripple instead, as the course
+    pack did before the oscillation verdict); then ``refine`` gains between the last stable
     gain and the first that was not. The loop's practical limit is the result's ``limit``,
     bracketed from below by its ``last_stable``.
 
@@ -287,7 +392,9 @@ def pd_chatter_gain(robot: Robot, kd: float, *, kp_grid=LAB_PD_GAINS, step: floa
     step, duration : float
         The step (rad, motor side) and seconds per trial.
     refine, seed, **classify_kw :
-        As for :func:`gain_search` (the lab refines with 5 gains).
+        As for :func:`gain_search` (the lab refines with 5 gains); ``classify_kw`` changes
+        :data:`LAB_PD_VERDICT`'s keywords (``window=``, ...), or with ``criterion="ripple"``
+        replaces them by :func:`~handson_lab.measure.classify_run`'s.
 
     Returns
     -------
@@ -296,8 +403,10 @@ def pd_chatter_gain(robot: Robot, kd: float, *, kp_grid=LAB_PD_GAINS, step: floa
     Raises
     ------
     ValueError
-        If the limit is not inside the grid (the smallest gain already chatters, or none below
-        the largest does): the grid does not bracket it.
+        If the smallest gain is already not stable: the grid does not bracket the limit. If
+        no gain is flagged, the result's ``limit`` is ``inf`` (with the voltage limit on and the
+        delay off, a loop past its linear limit can buzz against the supply and yet swing the
+        motor by less than two counts: the oscillation verdict does not call that oscillating).
 
     See Also
     --------
@@ -305,9 +414,11 @@ def pd_chatter_gain(robot: Robot, kd: float, *, kp_grid=LAB_PD_GAINS, step: floa
     """
     from ..controllers import PD
 
+    if classify_kw.get("criterion", LAB_PD_VERDICT["criterion"]) == LAB_PD_VERDICT["criterion"]:
+        classify_kw = {**LAB_PD_VERDICT, **classify_kw}
     found = gain_search(robot, lambda k: PD(k, kd), kp_grid, reference=step, duration=duration,
                         refine=refine, seed=seed, **classify_kw)
-    if not found.gains[0] < found.limit < found.gains[-1]:
-        raise ValueError(f"the limit ({found.limit:.4g} V/rad) is not inside the gains tried "
-                         f"({found.gains[0]:.4g} to {found.gains[-1]:.4g} V/rad); widen kp_grid")
+    if not found.gains[0] < found.limit:
+        raise ValueError(f"the smallest gain tried ({found.gains[0]:.4g} V/rad) is already not "
+                         "stable: the limit is not inside the gains tried; widen kp_grid")
     return found
