@@ -359,9 +359,10 @@ _LAB_PD_WINDOW = 0.1
 #: encoder counts, :func:`~handson_lab.measure.oscillation_verdict`) in each of the last three
 #: windows of 0.1 s, the last 0.3 s of a :data:`LAB_PD_DURATION` run. 0.1 s windows judge tones
 #: from 50 Hz (five cycles a window); the loop's oscillation at its limit is faster (the linear
-#: sampled-data loop's crossing, about 160 Hz at lab 1's gains; notebook 01 prints it), and the
-#: step's transient is over within the first 0.1 s. Windows five times shorter than the
-#: verdict's default span a fifth of its time, so ``decay`` is the default's rate over that
+#: sampled-data loop's crossing, about 160 Hz at lab 1's gains; notebook 01 prints it). What is
+#: left of the step's transient in the judged windows is a ring dying away, which ``decay``
+#: tells from an oscillation, or a slow creep, which is no tone. Windows five times shorter than
+#: the verdict's default span a fifth of its time, so ``decay`` is the default's rate over that
 #: span, ``0.5**(1/5)`` = 0.87: a tone that would halve within a second is dying away.
 LAB_PD_VERDICT = MappingProxyType({
     "criterion": "oscillation", "signals": ("theta_a",), "window": _LAB_PD_WINDOW,
