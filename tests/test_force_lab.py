@@ -183,26 +183,93 @@ def test_repeats_can_spread_the_set_point_over_the_sensor_steps():
 
 
 def test_lab_chatter_protocol_is_shared_and_staggered():
-    import numpy as np
-    import pytest
-
     from handson_lab import experiments as ex
     from handson_lab.controllers import LAB_FORCE_GAINS
-    from handson_lab.robot import Clamped, Robot
+    from handson_lab.presets import preset
+    from handson_lab.robot.chain import HALL_COUNT
 
-    robot = Robot(environment=Clamped())
-    p = robot.params
-    pts = ex.staggered_set_points(robot, 2.0, repeats=4)
+    plain = Robot(environment=Clamped())
+    p = plain.params
+    pts = ex.staggered_set_points(plain, 2.0, repeats=4)
     np.testing.assert_allclose(np.diff(pts), p.kf * p.q_defl / p.Lh / 4)
     assert pts[0] == 2.0
     with pytest.raises(ValueError, match="repeats"):
-        ex.staggered_set_points(robot, repeats=0)
+        ex.staggered_set_points(plain, repeats=0)
     assert ex.LAB_FORCE_KI_RATIO == LAB_FORCE_GAINS["ki"] / LAB_FORCE_GAINS["kp"]
-    grid = np.geomspace(10, 200, 8)
-    got = ex.lab_force_chatter_gain(robot, pts[:2], kp_grid=grid, refine=2)
-    ref = ex.force_chatter_gain(robot, grid, ex.LAB_FORCE_KI_RATIO, reference=pts[:2],
-                                seeds=range(2), refine=2)
+    # as built the sensor's step is one Hall count (original-lab.md: 85/4096 N)
+    built = preset("module2_force", kp=1.0, ki=1.0).robot()
+    np.testing.assert_allclose(np.diff(ex.staggered_set_points(built, repeats=3)),
+                               HALL_COUNT / 3)
+    # the lab's protocol: the oscillation verdict on trials of oscillation_duration, the lab's
+    # PI ratio, one repeat per set-point; the ripple protocol on request
+    grid = np.geomspace(12.0, 40.0, 4)
+    got = ex.lab_force_chatter_gain(built, pts[:2], kp_grid=grid, refine=2)
+    ref = ex.force_chatter_gain(built, grid, ex.LAB_FORCE_KI_RATIO, reference=pts[:2],
+                                seeds=range(2), refine=2, criterion="oscillation",
+                                duration=ex.oscillation_duration(built))
     assert got.gain == ref.gain and list(got.per_seed) == list(ref.per_seed)
+    assert all(v.status in ("stable", "oscillating") for v in got.verdicts)
+    grid = np.geomspace(10, 200, 8)
+    old = ex.lab_force_chatter_gain(plain, pts[:2], kp_grid=grid, refine=2, criterion="ripple",
+                                    duration=ex.LAB_CHATTER_DURATION)
+    ref = ex.force_chatter_gain(plain, grid, ex.LAB_FORCE_KI_RATIO, reference=pts[:2],
+                                seeds=range(2), refine=2)
+    assert old.gain == ref.gain and list(old.per_seed) == list(ref.per_seed)
+
+
+def test_oscillation_repeats_run_side_by_side_each_at_its_set_point():
+    """The oscillation search runs its repeats in one batch per stage; with the sensor's noise
+    off, each repeat's verdicts are those of its own set-point run alone (simulated directly,
+    logged at the 1 kHz of the chain's hold)."""
+    from handson_lab.experiments import oscillation_duration, oscillation_verdicts
+    from handson_lab.presets import preset
+
+    robot = preset("module2_force", kp=1.0, ki=1.0).robot().replace(sensor_noise=False)
+    crit = force_loop_critical_gain(robot, 10.0)
+    grid = crit.gain * np.array([0.5, 0.9, 1.2, 2.0])
+    refs = (1.0, 2.5)
+    dur = oscillation_duration(robot)
+    res = force_chatter_gain(robot, grid, 10.0, reference=refs, seeds=(0, 1), duration=dur,
+                             refine=3, criterion="oscillation")
+    assert res.references == refs and len(res.searches) == 2
+    for ref, search in zip(refs, res.searches):
+        tr = simulate(robot, PI(search.gains, 10.0 * search.gains, "force"), ref, dur,
+                      log_every=10)
+        alone = oscillation_verdicts(robot, tr)
+        assert [v.status for v in search.verdicts] == [v.status for v in alone]
+        np.testing.assert_allclose([v.amplitude for v in search.verdicts],
+                                   [v.amplitude for v in alone], rtol=1e-9)
+        assert search.gains.size == grid.size + 3       # the ladder and its refinement
+    # the limit lies in every repeat's bracket (the linear prediction, filter and hold in it)
+    assert all(s.last_stable <= crit.gain * (1 + res.resolution) and
+               s.limit >= crit.gain / (1 + res.resolution) for s in res.searches)
+
+
+def test_noise_estimate_with_the_chain_counts_hall_counts_and_the_filter():
+    """As built, the reading's step is a Hall count and the force filter b/(z - a) keeps
+    b/sqrt(1 - a^2) of white noise's RMS: the hand formula, and the filter's factor checked on
+    white noise through scipy.signal.lfilter."""
+    import scipy.signal
+
+    from handson_lab.presets import preset
+    from handson_lab.robot import SignalChain
+    from handson_lab.robot.chain import HALL_COUNT
+
+    built = preset("module2_force", kp=1.0, ki=1.0).robot()
+    p = built.params
+    q = HALL_COUNT * p.Lh / p.kf                          # rad of deflection per count
+    sigma = (p.kf / p.Lh) * math.sqrt(p.sigma_defl ** 2 + q ** 2 / 12)
+    a, b = p.filter_pole, p.filter_gain
+    white = np.random.default_rng(0).normal(size=400_000)
+    factor = np.std(scipy.signal.lfilter([b], [1.0, -a], white)[10_000:])
+    assert factor == pytest.approx(b / math.sqrt(1 - a * a), rel=0.02)
+    assert noise_chatter_gain(built) == pytest.approx(1.0 / (sigma * b / math.sqrt(1 - a * a)))
+    unfiltered = built.replace(chain=built.chain.replace(force_filter=False))
+    assert noise_chatter_gain(unfiltered) == pytest.approx(1.0 / sigma)
+    # without the chain the step is the robot's own (q_defl), as before
+    plain = built.replace(chain=SignalChain())
+    assert noise_chatter_gain(plain) == pytest.approx(
+        1.0 / ((p.kf / p.Lh) * math.sqrt(p.sigma_defl ** 2 + p.q_defl ** 2 / 12)))
 
 
 def test_ripple_plot_draws_each_scan_and_the_criterion():

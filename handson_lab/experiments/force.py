@@ -5,16 +5,17 @@ handle clamped, each computed independently of the others:
 
 - the **chatter gain**, by experiment on the virtual robot (:func:`force_chatter_gain`, and the
   lab's protocol :func:`lab_force_chatter_gain`): the gain from which the verdict says "not
-  stable";
+  stable": the voltage ripple's (:func:`~handson_lab.measure.classify_run`), or, in the lab's
+  protocol, ``criterion="oscillation"``: a sustained tone of the physical output above its
+  sensor's step (:func:`oscillation_verdicts`, :func:`sensor_quantum`);
 - the **critical gain** of the loop's linear part (:func:`force_loop_critical_gain`): where an
-  eigenvalue of the sampled-data loop reaches the unit circle;
-- the **noise estimate** of the chatter gain (:func:`noise_chatter_gain`): where the reading's
-  noise alone, passed through the gain, makes the criterion's ripple.
+  eigenvalue of the sampled-data loop, the signal chain's filter and hold included, reaches the
+  unit circle;
+- the **noise estimate** of the ripple criterion's chatter gain (:func:`noise_chatter_gain`):
+  where the reading's noise alone, passed through the gain, makes the criterion's ripple.
 
-:func:`ripple_scan` measures the ripple along a list of gains: the curve behind the chatter
-gain (:meth:`RippleScan.plot`). ``criterion="oscillation"`` judges the physical output instead
-(:func:`oscillation_verdicts`: a sustained tone of the force above its sensor's step,
-:func:`sensor_quantum`); the linear limit includes the signal chain's filter and hold.
+:func:`ripple_scan` runs the loop once per gain: the ripple and the verdicts behind a chatter
+gain (:meth:`RippleScan.plot`).
 
 >>> from handson_lab.robot import Clamped, Robot
 >>> round(force_loop_critical_gain(Robot(environment=Clamped()), LAB_FORCE_KI_RATIO).gain)  # V/N
@@ -35,6 +36,7 @@ from ..controllers import LAB_FORCE_GAINS, PI
 from ..measure.verdict import (OSCILLATION_CRITERION, OscillationVerdict, RunVerdict,
                                classify_trials, trace_oscillations, voltage_ripple)
 from ..models.environments import Clamped
+from ..robot.chain import HALL_COUNT
 from ..robot.engine import simulate
 from ..robot.signals import flexure_scale
 from ..robot.virtual import Robot
@@ -47,15 +49,14 @@ __all__ = ["ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_
            "oscillation_verdicts"]
 
 
-def _check_clamped(robot) -> None:
+def _checked(robot, ki_ratio, measure: str) -> float:
+    """``ki_ratio`` as a float, once the robot (its handle clamped), it and ``measure`` pass."""
     if not isinstance(robot, Robot):
         raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
     if not isinstance(robot.environment, Clamped):
         raise ValueError("the force-loop chatter search runs with the handle clamped "
                          f"(Robot(environment=Clamped())), got {robot.environment!r}")
-
-
-def _ki_ratio(ki_ratio) -> float:
+    flexure_scale(robot.params, measure)
     if not (isinstance(ki_ratio, (int, float, np.integer, np.floating))
             and math.isfinite(ki_ratio) and ki_ratio >= 0):
         raise ValueError(f"ki_ratio must be a number >= 0 (1/s), got {ki_ratio!r}")
@@ -83,7 +84,7 @@ class ChatterGain:
     measure : str
         The reading fed back (``"force"``, ``"torque"`` or ``"deflection"``).
     references : tuple of float
-        The step each repeat's trials took (in the reading's unit), one per seed.
+        The step of each repeat's trials (the reading's unit).
     kf, Lh, Km, R : float
         The pivot's stiffness (N*m/rad) and the lever (m), motor constant (N*m/A) and
         resistance (Ohm) of the robot searched: what the unit conversions need.
@@ -125,9 +126,8 @@ class ChatterGain:
     def torque_gain(self, gain: float | None = None) -> float:
         """A force-loop gain (V/N; default :attr:`gain`) as motor torque per sensed torque.
 
-        One volt gives at most Km/R of motor torque (the stall torque; the back-EMF is part of
-        the plant), and a force error of 1 N at the handle is a torque error of Lh at the
-        pivot: K [N*m/(N*m)] = K [V/N] * (Km/R) / Lh, the unit of the pre-lab's limits.
+        One volt gives at most Km/R of motor torque (the back-EMF is the plant's), and 1 N at
+        the handle is Lh of torque at the pivot: K [N*m/(N*m)] = K [V/N] * (Km/R) / Lh.
         """
         if self.measure != "force":
             raise ValueError("torque_gain converts a force-loop gain (measure='force')")
@@ -144,12 +144,14 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
 
     The lab's explicit force controller is a PI on the flexure's force estimate driving the
     motor voltage, ``V = kp*(F_ref - F) + ki*integral(F_ref - F)`` with ``ki = ki_ratio*kp``.
-    For each repeat (one seed of the sensor noise each), :func:`~.step.gain_search` runs every
-    gain of ``kp_grid`` as one trial of a batch (a step of the reference to ``reference`` at
-    t = 0, ``duration`` seconds, judged by :func:`~handson_lab.measure.classify_run`: diverged,
-    saturated, or a voltage ripple above ``chatter_rms`` = 1 V RMS), then refines between the
-    last stable gain and the first that was not. The chatter gain is the median over the
-    repeats.
+    Each repeat runs every gain of ``kp_grid`` as one trial of a batch (a step of the reference
+    to ``reference`` at t = 0, ``duration`` seconds), then refines between the last stable gain
+    and the first that was not. With the ripple criterion a repeat is a
+    :func:`~.step.gain_search` with its own noise seed (:func:`~handson_lab.measure.classify_run`:
+    diverged, saturated, or a voltage ripple above ``chatter_rms`` = 1 V RMS); with the
+    oscillation criterion the repeats run side by side, one batch for all their ladders and one
+    for all their refinements, each trial with its own noise. The chatter gain is the median
+    over the repeats.
 
     Parameters
     ----------
@@ -162,23 +164,23 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
         ki/kp in 1/s (>= 0; 0 is a P loop).
     measure : str
         ``"force"`` (N, default), ``"torque"`` (N*m) or ``"deflection"`` (rad: with the handle
-        clamped the flexure's deflection is the pulley's angle, so this is a position loop on
-        the link angle, gain in V/rad of pulley angle).
+        clamped, a position loop on the pulley's angle, gain in V/rad of that angle).
     reference : float or sequence of float
-        The step, in the reading's unit: one for all repeats, or one per seed (to spread the
-        set-point over the sensor's resolution steps, where the noise-driven limit depends on
-        it).
+        The step, in the reading's unit: one for all repeats, or one per seed (set-points
+        spread over the sensor's steps, where the noise-driven limit depends on them).
     duration : float
         Seconds per trial.
     refine : int
         Gains added, per repeat, between the last stable gain and the limit.
     seeds : sequence of int
-        Sensor-noise seeds, one per repeat.
+        Sensor-noise seeds, one per repeat (with the oscillation criterion, the one batch's
+        noise is seeded by all of them together).
     criterion : {"ripple", "oscillation"}
-        ``"ripple"`` (default, Modules 2 and 3): :func:`~handson_lab.measure.classify_run` on
-        the voltage. ``"oscillation"``: :func:`oscillation_verdicts` on the flexure's true
-        force, judged against one step of its sensor (:func:`sensor_quantum`); the trials must
-        then be at least :func:`oscillation_duration` long.
+        ``"ripple"`` (default): :func:`~handson_lab.measure.classify_run` on the voltage.
+        ``"oscillation"`` (the lab's protocol): :func:`oscillation_verdicts` on the flexure's
+        true force, judged against one step of its sensor (:func:`sensor_quantum`) and logged
+        at the force loop's rate (1 kHz with the chain's hold); the trials must then be at
+        least :func:`oscillation_duration` long.
     **classify_kw :
         Passed to :func:`~handson_lab.measure.classify_run` (``chatter_rms``, ``window``, ...),
         or with ``criterion="oscillation"`` to :func:`oscillation_verdicts` (``signals``,
@@ -191,8 +193,7 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
     Raises
     ------
     ValueError
-        If the robot's handle is not clamped, or if, for some seed, the smallest gain already
-        chatters or no gain of the grid does (the grid does not bracket the limit).
+        If the handle is not clamped, or if for some repeat the grid does not bracket the limit.
 
     See Also
     --------
@@ -200,9 +201,7 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
     noise_chatter_gain : the chatter gain the reading's noise predicts.
     handson_lab.experiments.pd_chatter_gain : Module 1's search on a PD position loop.
     """
-    _check_clamped(robot)
-    ki_ratio = _ki_ratio(ki_ratio)
-    flexure_scale(robot.params, measure)
+    ki_ratio = _checked(robot, ki_ratio, measure)
     seeds = tuple(seeds)
     if not seeds or not all(isinstance(s, (int, np.integer)) for s in seeds):
         raise ValueError(f"seeds must be a non-empty sequence of integers, got {seeds!r}")
@@ -214,63 +213,69 @@ def force_chatter_gain(robot: Robot, kp_grid, ki_ratio: float = 10.0, *,
         raise ValueError(f"reference must be nonzero and finite, got {reference!r}")
     refs = tuple(float(x) for x in np.broadcast_to(refs, (len(seeds),)))
 
-    criterion = _criterion(criterion)
-    if criterion == "oscillation":
-        _check_duration(robot, duration, classify_kw)
 
     def make(k):
         return PI(k, ki_ratio * k, measure)
 
-    searches = []
-    for s, ref in zip(seeds, refs):
-        if criterion == "oscillation":
-            gl = _oscillation_search(robot, make, kp_grid, reference=ref, duration=duration,
-                                     refine=refine, seed=int(s), **classify_kw)
-        else:
-            gl = gain_search(robot, make, kp_grid, reference=ref, duration=duration,
+    if _criterion(criterion) == "oscillation":
+        _check_duration(robot, duration, classify_kw)
+        seed = int(np.random.SeedSequence([int(s) for s in seeds]).generate_state(1)[0])
+        found = _oscillation_searches(robot, make, kp_grid, refs, duration=duration,
+                                      refine=refine, seed=seed, **classify_kw)
+    else:
+        found = [gain_search(robot, make, kp_grid, reference=ref, duration=duration,
                              refine=refine, seed=int(s), **classify_kw)
+                 for s, ref in zip(seeds, refs)]
+    for s, gl in zip(seeds, found):
         if not math.isfinite(gl.limit):
             raise ValueError(f"no gain up to {gl.gains[-1]:.4g} chattered (seed {s}); "
                              "extend kp_grid upwards")
         if not math.isfinite(gl.last_stable):
             raise ValueError(f"the smallest gain {gl.gains[0]:.4g} already chatters "
                              f"(seed {s}: {gl.verdicts[0].detail}); extend kp_grid downwards")
-        searches.append(gl)
-    per_seed = np.array([gl.limit for gl in searches])
-    last = np.array([gl.last_stable for gl in searches])
-    p = robot.params
-    return ChatterGain(float(np.median(per_seed)), float(np.median(last)), per_seed, searches,
+    per_seed, p = np.array([gl.limit for gl in found]), robot.params
+    return ChatterGain(float(np.median(per_seed)),
+                       float(np.median([gl.last_stable for gl in found])), per_seed, found,
                        seeds, ki_ratio, measure, refs, float(p.kf), float(p.Lh),
                        float(p.Km), float(p.R))
 
 
 #: Modules 2 and 3's chatter experiment on the clamped handle, shared so that both notebooks run
 #: exactly the same one: the force step (N; Module 6's smallest amplitude, device-facts.md), the
-#: PI's Ki/Kp (1/s, the lab force gains') and the ladder of proportional gains tried (V/N).
+#: PI's Ki/Kp (1/s, the lab force gains') and the ladder of proportional gains tried (V/N, 0.15
+#: decades apart, past the compliant pivot's limit on the robot as built and the plain robot's
+#: noise-driven one).
 LAB_FORCE_STEP = 1.0
 LAB_FORCE_KI_RATIO = LAB_FORCE_GAINS["ki"] / LAB_FORCE_GAINS["kp"]
-LAB_CHATTER_GAINS = tuple(np.geomspace(1.0, 3000.0, 25))
+LAB_CHATTER_GAINS = tuple(np.geomspace(1.0, 300.0, 18))
 
 
 def staggered_set_points(robot: Robot, step: float = LAB_FORCE_STEP, repeats: int = 5
                          ) -> np.ndarray:
     """``repeats`` force set-points (N) from ``step`` upwards, 1/``repeats`` of one step of the
-    robot's force reading apart.
+    robot's force sensor apart (:func:`sensor_quantum`: a Hall count as built).
 
-    The virtual sensor's zero sits exactly on a quantization step, so a round force lands on one
-    and the noise-driven chatter gain depends on where between two steps the reading sits; a
-    real sensor's offset puts it anywhere. Spreading the repeats over one step averages that out.
+    The virtual sensor's zero sits on a step, so a round force lands on one, and the ripple
+    criterion's noise-driven chatter gain depends on where between two steps the reading sits
+    (a real sensor's offset puts it anywhere): spreading the repeats over a step averages that.
     """
     if not (isinstance(repeats, (int, np.integer)) and repeats >= 1):
         raise ValueError(f"repeats must be a positive integer, got {repeats!r}")
-    return positive(step, "step") + robot.force_step * np.arange(repeats) / repeats
+    return positive(step, "step") + sensor_quantum(robot) * np.arange(repeats) / repeats
 
 
 def lab_force_chatter_gain(robot: Robot, set_points, *, kp_grid=LAB_CHATTER_GAINS,
                            **kwargs) -> ChatterGain:
-    """The lab's chatter experiment: :func:`force_chatter_gain` with the lab's PI ratio, one
-    repeat per set-point (from :func:`staggered_set_points`), each with its own noise seed."""
+    """The lab's chatter experiment (Modules 2 and 3): :func:`force_chatter_gain` with the lab's
+    PI ratio, one repeat per set-point (from :func:`staggered_set_points`), judged by the
+    oscillation criterion on trials of :func:`oscillation_duration`. ``kwargs`` change any of
+    it (``criterion="ripple", duration=LAB_CHATTER_DURATION``: the ripple criterion's protocol).
+    """
     set_points = finite_array(set_points, "set_points")
+    kwargs.setdefault("criterion", "oscillation")
+    if kwargs["criterion"] == "oscillation" and "duration" not in kwargs:
+        kwargs["duration"] = oscillation_duration(
+            robot, **{k: kwargs[k] for k in ("window", "windows") if k in kwargs})
     return force_chatter_gain(robot, np.asarray(kp_grid, dtype=float), LAB_FORCE_KI_RATIO,
                               reference=set_points, seeds=range(set_points.size), **kwargs)
 
@@ -282,20 +287,19 @@ def _chain_of(robot: Robot):
 
 def _hold_samples(robot: Robot) -> int:
     """Samples per hold of the force reading (1 without the signal chain's 1 kHz hold)."""
-    chain = _chain_of(robot)
-    return max(1, int(round(chain.hold / robot.sample_time))) if chain and chain.hold else 1
+    hold = getattr(_chain_of(robot), "hold", 0.0)
+    return max(1, int(round(hold / robot.sample_time))) if hold else 1
 
 
 def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str) -> np.ndarray:
     """Transition matrix of the linear sampled-data PI loop on the flexure reading, over one
     hold period of the reading (one sample without the signal chain's hold).
 
-    State ``[x, I, u_prev, f, h]``: the plant's state (ZOH-exact discretization), the
-    integrator of the error (if ``ki_ratio > 0``), the voltage computed one sample earlier
-    (with the computation delay), the chain's force filter's output ``f`` (the reading through
-    b/(z - a), every sample) and the reading ``h`` the chain's hold keeps. With the hold, the
-    matrix is the product over one period: the sample that takes a new reading, then the
-    samples that reuse it. Quantization, dead zone and auto-zero are left out (not linear).
+    State ``[x, I, u_prev, f, h]``: the plant's (ZOH-exact), the error's integrator (if
+    ``ki_ratio > 0``), the voltage computed a sample earlier (with the computation delay), the
+    force filter's output ``f`` (b/(z - a) on the reading) and the reading ``h`` the hold keeps.
+    With the hold, the product over one period: the sample that takes a new reading, then those
+    that reuse it.
     """
     plant = robot.plant
     Ad, Bd = robot.discrete
@@ -312,11 +316,8 @@ def _flexure_loop_matrix(robot: Robot, kp: float, ki_ratio: float, measure: str)
     i_f = iu + (1 if delay else 0)
     i_h = i_f + (1 if filt else 0)
     n = i_h + (1 if n_hold > 1 else 0)
-    src = np.zeros(n)                     # the reading a new sample takes
-    if filt:
-        src[i_f] = 1.0
-    else:
-        src[:nx] = c
+    src = np.zeros(n)                     # the reading a new sample takes: f, or c @ x
+    src[i_f if filt else slice(nx)] = 1.0 if filt else c
 
     def step(v: np.ndarray) -> np.ndarray:
         """One sample with the loop reading ``v @ z``."""
@@ -352,26 +353,23 @@ def force_loop_critical_gain(robot: Robot, ki_ratio: float = 10.0, *, measure: s
                              gain_range: tuple[float, float] = (1e-3, 1e9)) -> CriticalGain:
     """The linear sampled-data prediction of the force loop's stability limit, handle clamped.
 
-    The loop of :func:`force_chatter_gain` with its nonlinear parts left out (saturation,
-    quantization, noise, friction): the robot's linear plant discretized exactly for the
-    amplifier's zero-order hold, the PI's forward-Euler integrator and, if the robot has it,
-    the one-sample computation delay. Whether the drive train's mode and the inductance are
-    modelled follows ``robot.nonideal`` (as in the simulation). With the original signal chain
-    (``robot.chain``, :class:`~handson_lab.robot.SignalChain`), its linear parts are in the
-    loop too: the force filter 0.004988/(z - 0.995) on the reading and the 1 kHz hold of the
-    reading (the loop is then periodic: its transition matrix is taken over one hold period);
-    the dead zone, the counts and the auto-zero are not linear and are left out. The limit is
-    the smallest proportional gain at which an eigenvalue of the closed loop's transition
-    matrix reaches the unit circle (scanned on a log grid over ``gain_range``, then solved to
-    1e-9).
+    The loop of :func:`force_chatter_gain` without its nonlinear parts (saturation,
+    quantization, noise, friction): the linear plant discretized exactly for the amplifier's
+    zero-order hold, the PI's forward-Euler integrator, the one-sample computation delay if the
+    robot has it; the drive's mode and the inductance as ``robot.nonideal`` says. With the
+    signal chain (:class:`~handson_lab.robot.SignalChain`) its linear parts are in the loop too:
+    the force filter 0.004988/(z - 0.995) on the reading and the 1 kHz hold (the loop is then
+    periodic: its transition matrix is taken over one hold period); dead zone, counts and
+    auto-zero are not linear and left out. The limit is the smallest gain at which an
+    eigenvalue of that matrix reaches the unit circle (a log grid over ``gain_range``, then
+    solved to 1e-9).
 
     Returns
     -------
     handson_lab.analysis.CriticalGain
-        ``gain`` in V per unit of the reading (V/N for force; ``inf`` if stable over the whole
-        range); ``omega`` the frequency (rad/s) of the oscillation that then grows (the angle
-        of the critical eigenvalue over the sample time, or over the hold period with the
-        chain's hold: then known only up to multiples of 2*pi/hold).
+        ``gain`` in V per unit of the reading (V/N for force; ``inf`` if stable over the range);
+        ``omega`` (rad/s) of the oscillation that then grows: the critical eigenvalue's angle
+        over the sample time, or over the hold period (then up to multiples of 2*pi/hold).
 
     See Also
     --------
@@ -380,9 +378,7 @@ def force_loop_critical_gain(robot: Robot, ki_ratio: float = 10.0, *, measure: s
     """
     import scipy.optimize
 
-    _check_clamped(robot)
-    ki_ratio = _ki_ratio(ki_ratio)
-    flexure_scale(robot.params, measure)
+    ki_ratio = _checked(robot, ki_ratio, measure)
     lo, hi = (positive(g, "gain_range") for g in gain_range)
     if not lo < hi:
         raise ValueError(f"gain_range must be (low, high) with low < high, got {gain_range!r}")
@@ -411,13 +407,14 @@ def noise_chatter_gain(robot: Robot, *, measure: str = "force", chatter_rms: flo
                        ) -> float:
     """The gain at which the flexure reading's noise alone makes ``chatter_rms`` of ripple.
 
-    Far below its dynamic limit the loop hardly reacts at the noise's frequencies, so the
-    proportional gain passes the reading's sample-to-sample noise straight to the amplifier:
-    ripple ~ kp * sigma: an estimate of the chatter gain from the noise alone. The reading's
-    noise is the Hall sensor's (``sigma_defl``, rad) plus
-    its resolution ``q_defl``, whose rounding error the noise dithers into a nearly uniform
-    error of variance q^2/12: sigma = scale * sqrt(sigma_defl^2 + q_defl^2/12), scale = kf/Lh
-    for a force reading. Each term counts only if its non-ideality is switched on.
+    Far below its dynamic limit the loop passes the reading's noise through kp to the
+    amplifier: ripple ~ kp * sigma, an estimate of the ripple criterion's chatter gain. The
+    noise is the Hall sensor's (``sigma_defl``, rad) plus its step q (``q_defl``, or an ADC count
+    as built: :func:`sensor_quantum`), whose rounding the noise dithers into an error of
+    variance q^2/12: sigma = scale * sqrt(sigma_defl^2 + q^2/12), scale = kf/Lh for force (each
+    term if its non-ideality is on). With the chain's force filter b/(z - a) in the loop, white
+    noise keeps b/sqrt(1 - a^2) of its RMS, and what is left is slow: kp*sigma then bounds the
+    5 ms blocks' ripple from above.
 
     Returns
     -------
@@ -429,13 +426,13 @@ def noise_chatter_gain(robot: Robot, *, measure: str = "force", chatter_rms: flo
         raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
     p = robot.params
     scale = flexure_scale(p, measure)
-    var = 0.0
-    if robot.nonideal.sensor_noise:
-        var += p.sigma_defl ** 2
-    if robot.nonideal.force_quantization:
-        var += p.q_defl ** 2 / 12.0
+    q = sensor_quantum(robot) * p.Lh / p.kf                # rad of deflection per step
+    var = (p.sigma_defl ** 2 if robot.nonideal.sensor_noise else 0.0) \
+        + (q ** 2 / 12.0 if robot.nonideal.force_quantization else 0.0)
     if var == 0.0:
         return math.inf
+    if getattr(_chain_of(robot), "force_filter", False):   # the same b/(z - a), this ts
+        var *= robot.velocity_filter()[1] ** 2 / (1.0 - robot.velocity_filter()[0] ** 2)
     return positive(chatter_rms, "chatter_rms") / (scale * math.sqrt(var))
 
 
@@ -448,11 +445,10 @@ class RippleScan:
     gains : ndarray
         The gains, ascending (V per unit of the reading).
     ripple : ndarray
-        Voltage ripple over the final window, V RMS
-        (:func:`~handson_lab.measure.voltage_ripple`); ``nan`` for a
-        trial that diverged (its log holds still after it stopped).
+        Voltage ripple over the final window, V RMS (:func:`~handson_lab.measure.voltage_ripple`);
+        ``nan`` for a trial that diverged (its log holds still after it stopped).
     verdicts : list of RunVerdict
-        :func:`~handson_lab.measure.classify_run`'s verdict per gain.
+        The verdict per gain (:func:`~handson_lab.measure.classify_run`'s or an oscillation's).
     reading_scale : float
         The reading per radian of the flexure's deflection (:func:`~handson_lab.robot.
         flexure_scale`: kf/Lh for force), so that ``deflection_gains`` compares pivots.
@@ -474,8 +470,7 @@ class RippleScan:
         return self.gains * self.reading_scale
 
     def plot(self, label: str = "ripple", **kwargs):
-        """The ripple against the gain, against the chatter criterion:
-        :func:`handson_lab.plots.ripple_plot` of this scan alone (``kwargs`` go to it)."""
+        """:func:`handson_lab.plots.ripple_plot` of this scan alone (``kwargs`` go to it)."""
         from ..plots import ripple_plot
 
         return ripple_plot({label: self}, **kwargs)
@@ -488,19 +483,15 @@ def ripple_scan(robot: Robot, gains, ki_ratio: float = 10.0, *, measure: str = "
     """Run the loop of :func:`force_chatter_gain` once per gain (one batch) and measure the
     voltage ripple that its chatter verdict judges: the curve behind the chatter gain.
 
-    Parameters are those of :func:`force_chatter_gain` (one ``seed``), plus
-    :func:`~handson_lab.measure.classify_run`'s ``window`` and ``block`` (of the ripple). With
-    ``criterion="oscillation"`` the verdicts are :func:`oscillation_verdicts`' (``classify_kw``
-    go to it), and the ripple is still measured.
+    Parameters are :func:`force_chatter_gain`'s (one ``seed``), and the ripple's ``window`` and
+    ``block``. With ``criterion="oscillation"`` the verdicts are :func:`oscillation_verdicts`'
+    (``classify_kw`` go to it); the ripple is still measured.
     """
-    _check_clamped(robot)
-    ki_ratio = _ki_ratio(ki_ratio)
-    flexure_scale(robot.params, measure)
+    ki_ratio = _checked(robot, ki_ratio, measure)
     g = np.sort(finite_array(gains, "gains"))
     if g.size == 0 or np.any(g <= 0):
         raise ValueError("gains must be positive numbers")
-    criterion = _criterion(criterion)
-    if criterion == "oscillation":
+    if _criterion(criterion) == "oscillation":
         _check_duration(robot, duration, classify_kw)
     tr = simulate(robot, PI(g, ki_ratio * g, measure), float(reference), duration, seed=seed)
     ripple = voltage_ripple(tr.t, tr.voltage, window=window, block=block)
@@ -514,16 +505,14 @@ def ripple_scan(robot: Robot, gains, ki_ratio: float = 10.0, *, measure: str = "
     return RippleScan(g, ripple, verdicts, flexure_scale(robot.params, measure))
 
 
-#: Seconds per trial of :func:`force_chatter_gain` and so of :func:`lab_force_chatter_gain`.
+#: Seconds per trial of :func:`force_chatter_gain` (the ripple criterion's; the lab's protocol
+#: judges oscillation on trials of :func:`oscillation_duration`).
 LAB_CHATTER_DURATION = defaults(force_chatter_gain, "duration")["duration"]
 
 
-# -------------------------------------------------------------------------------------------
-# The oscillation criterion on the virtual robot
-# -------------------------------------------------------------------------------------------
-#: The verdicts a chatter search can run on: the voltage ripple of Modules 2 and 3
-#: (:func:`~handson_lab.measure.classify_run`) or an oscillation of the physical output
-#: (:func:`~handson_lab.measure.oscillation_verdict`).
+# -- the oscillation criterion on the virtual robot ------------------------------------------
+#: The verdicts a chatter search can run on: the voltage ripple
+#: (:func:`~handson_lab.measure.classify_run`) or an oscillation of the physical output.
 CRITERIA = ("ripple", "oscillation")
 
 _ANGLES = {"theta_a": 1, "theta_a_meas": 1, "theta_p": 0, "theta_h": 0}
@@ -539,10 +528,9 @@ def sensor_quantum(robot: Robot, signal: str = "force") -> float:
     """One step of the sensor that reads ``signal``, in the signal's unit: the noise scale
     :func:`~handson_lab.measure.oscillation_verdict` judges a tone against.
 
-    - ``"force"``, ``"force_meas"`` (N): one Hall ADC count, 85/4096 N, when the robot's
-      signal chain reads the Hall sensor in counts (``robot.chain.hall_counts``, as built:
-      original-lab.md, "hall2Force"); otherwise one step of the plain robot's force reading,
-      the paper's 0.05 N resolution (device-facts.md; :attr:`Robot.force_step`);
+    - ``"force"``, ``"force_meas"`` (N): one Hall ADC count, 85/4096 N, if the signal chain
+      reads counts (``robot.chain.hall_counts``, as built: original-lab.md, "hall2Force");
+      else the plain robot's step, the paper's 0.05 N (device-facts.md; ``Robot.force_step``);
     - ``"theta_a"``, ``"theta_a_meas"`` (rad, motor): one encoder count, 2*pi/64;
     - ``"theta_p"``, ``"theta_h"`` (rad, pulley side): that count over the total ratio N.
 
@@ -551,11 +539,8 @@ def sensor_quantum(robot: Robot, signal: str = "force") -> float:
     if not isinstance(robot, Robot):
         raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
     if signal in ("force", "force_meas"):
-        chain = _chain_of(robot)
-        if chain is not None and chain.hall_counts:
-            from ..robot.chain import HALL_COUNT
-            return float(HALL_COUNT)
-        return float(robot.force_step)
+        return float(HALL_COUNT if getattr(_chain_of(robot), "hall_counts", False)
+                     else robot.force_step)
     if signal in _ANGLES:
         return float(robot.encoder_step / (1.0 if _ANGLES[signal] else robot.N))
     raise ValueError(f"signal must be 'force', 'force_meas' or one of {tuple(_ANGLES)} (a "
@@ -585,9 +570,9 @@ def oscillation_verdicts(robot: Robot, trace, *, signals: Sequence[str] = ("forc
     """:func:`~handson_lab.measure.oscillation_verdict` on a trace of ``robot``, one verdict
     per trial, each signal judged against its sensor's step (:func:`sensor_quantum`).
 
-    With several ``signals`` (e.g. ``("force", "theta_a")``: the flexure's force and the
-    motor's angle), a trial oscillates if any of them does; its verdict is then that signal's
-    (the first that is not stable), else the first signal's.
+    With several ``signals`` (e.g. ``("force", "theta_a")``: the flexure's force and the motor's
+    angle) a trial oscillates if one does; its verdict is the first unstable signal's, else the
+    first signal's.
     """
     if not tuple(signals):
         raise ValueError("signals must name at least one physical output")
@@ -596,25 +581,39 @@ def oscillation_verdicts(robot: Robot, trace, *, signals: Sequence[str] = ("forc
     return [next((v for v in trial if v.unstable), trial[0]) for trial in zip(*per)]
 
 
-def _oscillation_search(robot: Robot, make_controller, gains, *, reference: float,
-                        duration: float, refine: int, seed: int | None,
-                        **criterion) -> GainSearch:
-    """:func:`~.step.gain_search` with :func:`oscillation_verdicts` as the verdict."""
+def _oscillation_searches(robot: Robot, make_controller, gains, refs, *, duration: float,
+                          refine: int, seed: int, **criterion) -> list[GainSearch]:
+    """One :class:`~.step.GainSearch` per set-point of ``refs``, judged by
+    :func:`oscillation_verdicts`: one batch runs every repeat's ladder, one every repeat's
+    refinement, each trial at its repeat's set-point, logged at the force loop's rate."""
     g = np.sort(finite_array(gains, "gains"))
     if g.size == 0 or np.any(g <= 0) or not (isinstance(refine, (int, np.integer))
                                              and refine >= 0):
         raise ValueError(f"gains must be positive numbers and refine an integer >= 0, got "
                          f"{gains!r} and {refine!r}")
+    samples = int(round(duration / robot.sample_time))
 
-    def run(gs):
-        return oscillation_verdicts(robot, simulate(robot, make_controller(gs), reference,
-                                                    duration, n=gs.size, seed=seed), **criterion)
+    def run(ladders):                     # each ladder's verdicts, all in one batch
+        sizes = [x.size for x in ladders]
+        if not sum(sizes):
+            return [[] for _ in ladders]
+        kp = np.concatenate(ladders)
+        ref = np.broadcast_to(np.repeat(refs, sizes), (samples, kp.size))
+        v = oscillation_verdicts(robot, simulate(robot, make_controller(kp), ref, duration,
+                                                 seed=seed, log_every=_hold_samples(robot)),
+                                 **criterion)
+        return [v[e - n:e] for n, e in zip(sizes, np.cumsum(sizes))]
 
-    verdicts = run(g)
-    limit, last = _limit_of(g, verdicts)
-    if refine and math.isfinite(limit) and math.isfinite(last):
-        gr = np.geomspace(last, limit, refine + 2)[1:-1]
-        order = np.argsort(np.concatenate([g, gr]), kind="stable")
-        g, verdicts = np.concatenate([g, gr])[order], [(verdicts + run(gr))[k] for k in order]
-        limit, last = _limit_of(g, verdicts)
-    return GainSearch(g, verdicts, limit, last)
+    first = run([g] * len(refs))
+    extra = []
+    for v in first:
+        limit, last = _limit_of(g, v)
+        ok = refine and math.isfinite(limit) and math.isfinite(last)
+        extra.append(np.geomspace(last, limit, refine + 2)[1:-1] if ok else np.empty(0))
+    out = []
+    for v, gr, vr in zip(first, extra, run(extra)):
+        gs, vs = np.concatenate([g, gr]), v + vr
+        order = np.argsort(gs, kind="stable")
+        gs, vs = gs[order], [vs[k] for k in order]
+        out.append(GainSearch(gs, vs, *_limit_of(gs, vs)))
+    return out
