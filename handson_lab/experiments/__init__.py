@@ -16,7 +16,8 @@ from .._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "step": ("StepResult", "step_test", "GainSearch", "gain_search", "pd_chatter_gain",
-             "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION"),
+             "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION", "LAB_PD_KP_GRID",
+             "LAB_PD_KD_GRID", "LAB_PD_VERDICT"),
     "sweep": ("sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATION_TIME"),
     "force": ("ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_RATIO",
               "LAB_CHATTER_GAINS", "LAB_CHATTER_DURATION", "staggered_set_points",
