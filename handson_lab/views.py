@@ -6,7 +6,9 @@ voltage. The gain panels of :mod:`handson_lab.widgets` render a view's figure on
 static figures, drawn once, are in :mod:`handson_lab.plots`. Both follow the conventions of
 :mod:`handson_lab.style`. A view keeps its axes, texts and legends and only moves data, and
 lays out its margins from a cache of text sizes (constrained layout would double a redraw's
-time); ``benchmarks/bench_widgets.py`` times a redraw.
+time), on whole pixels of the image. The panels render with an Agg renderer that keeps each
+text it has rasterized (text is most of a redraw) and write the PNG themselves (a third of
+Pillow's time); ``benchmarks/bench_widgets.py`` times a redraw.
 
 >>> import control
 >>> view = LoopView()
@@ -18,9 +20,15 @@ time); ``benchmarks/bench_widgets.py`` times a redraw.
 from __future__ import annotations
 
 import math
+import struct
+import zlib
 
+import matplotlib as mpl
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.figure import Figure
+from matplotlib.font_manager import fontManager, get_font
+from matplotlib.ft2font import FT2Font, RenderMode
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 from matplotlib.transforms import ScaledTranslation
 
@@ -31,6 +39,157 @@ from .style import (INSTANT, LEVEL, UNSTABLE_STYLE, format_frequency, format_pol
                     half_power_label)
 
 __all__ = ["LoopView", "TraceView"]
+
+
+#: Text rasters drawn by panels, kept across redraws and figures: (string, font, size, dpi,
+#: angle, antialiasing, hinting, place within a pixel) -> (coverage mask, left, top).
+_TEXT_RASTERS: dict = {}
+#: Text extents (width, height, descent in px) by (string, font, dpi, hinting).
+_TEXT_METRICS: dict = {}
+#: Ascent, descent and line gap (px) of a font by (font, dpi).
+_FONT_HEIGHTS: dict = {}
+_TEXT_CACHE_SIZE = 8192  # entries of each cache; a full cache starts again empty
+
+
+class _PanelRenderer(RendererAgg):
+    """An Agg renderer that keeps what it has rasterized of each text.
+
+    Drawing text is most of a panel's redraw: laying out each string and rendering each glyph
+    (matplotlib does both again on every draw). This renderer keeps each text's coverage (one
+    mask per string, font, size, angle and place within a pixel) and its extents, so that a
+    redraw pays for new texts only: a title that changes, a tick label at a new place. A mask
+    holds the glyphs as matplotlib renders and places them, and Agg blends it as it blends
+    glyphs: the image is matplotlib's to one level of 255 (a few levels where the glyphs of a
+    rotated text overlap). Mathtext and TeX are drawn by matplotlib as usual, as is all text
+    on a matplotlib whose glyph interface is not the one known here (3.11:
+    ``FT2Font._layout``, ``_set_transform`` and ``_render_glyph``).
+    """
+
+    _glyph_api = all(hasattr(FT2Font, name) for name in ("_layout", "_render_glyph",
+                                                         "_set_transform"))
+
+    def get_text_width_height_descent(self, s, prop, ismath):
+        if ismath:
+            return super().get_text_width_height_descent(s, prop, ismath)
+        key = (s, hash(prop), self.dpi, mpl.rcParams["text.hinting"])
+        found = _TEXT_METRICS.get(key)
+        if found is None:
+            if len(_TEXT_METRICS) >= _TEXT_CACHE_SIZE:
+                _TEXT_METRICS.clear()
+            found = _TEXT_METRICS[key] = super().get_text_width_height_descent(s, prop,
+                                                                               ismath)
+        return found
+
+    def _get_font_height_metrics(self, prop):
+        """Ascent, descent and line gap (px) of the font of ``prop``, as ``Text`` reads them
+        from the font's tables when it lays a string out (matplotlib 3.11 asks the renderer
+        first, which keeps them here instead of opening the tables for every text)."""
+        key = (hash(prop), self.dpi)
+        found = _FONT_HEIGHTS.get(key)
+        if found is None:
+            found = (None, None, None)
+            font = get_font(fontManager._find_fonts_by_props(prop))
+            for table_name, gap, ascent, descent in (
+                    ("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
+                    ("hhea", "lineGap", "ascent", "descent")):
+                table = font.get_sfnt_table(table_name)
+                if table is not None:
+                    scale = (prop.get_size_in_points() * self.dpi / 72
+                             / font.get_sfnt_table("head")["unitsPerEm"])
+                    found = (table[ascent] * scale, -table[descent] * scale, table[gap] * scale)
+                    break
+            _FONT_HEIGHTS[key] = found
+        return found
+
+    def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+        if ismath or not self._glyph_api:
+            return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
+        features = mtext.get_fontfeatures() if mtext is not None else None
+        language = mtext.get_language() if mtext is not None else None
+        # To 1e-6 px (a text that round-off moved by 1e-13 px is the same text); FreeType's y
+        # is upwards. The pixel, and the place within it (the glyphs' antialiasing):
+        x, up = round(x, 6), round(self.height - y, 6)
+        xi, yi = math.floor(x), math.floor(up)
+        fx, fy = x - xi, up - yi
+        aa = bool(gc.get_antialiased())
+        key = (s, hash(prop), self.dpi, angle, aa, mpl.rcParams["text.hinting"],
+               None if features is None else tuple(features), language, fx, fy)
+        found = _TEXT_RASTERS.get(key)
+        if found is None:
+            if len(_TEXT_RASTERS) >= _TEXT_CACHE_SIZE:
+                _TEXT_RASTERS.clear()
+            found = _TEXT_RASTERS[key] = self._rasterize(
+                s, prop, angle, aa, features, language, fx, fy)
+        mask, left, top = found
+        if mask is not None:
+            # draw_text_image's y is downwards, to the mask's bottom side (as matplotlib's).
+            self._renderer.draw_text_image(mask, xi + left,
+                                           int(self.height) - (yi + top) + mask.shape[0], 0, gc)
+
+    def _rasterize(self, s, prop, angle, aa, features, language, fx, fy):
+        """The coverage of ``s`` with its origin at (``fx``, ``fy``) px, y upwards: the glyphs
+        rendered as matplotlib renders them and united as Agg would blend them one by one."""
+        flags = get_hinting_flag()
+        size = prop.get_size_in_points()
+        cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
+        rotation = (0x10000 * np.array([[cos, -sin], [sin, cos]])).round().astype(int)
+        mode = RenderMode.NORMAL if aa else RenderMode.MONO
+        glyphs, sized = [], set()
+        for item in self._prepare_font(prop)._layout(s, flags=flags, features=features,
+                                                     language=language):
+            font = item.ft_object
+            if id(font) not in sized:  # a fallback font may take over some glyphs
+                font.set_size(size, self.dpi)
+                sized.add(id(font))
+            font._set_transform(rotation, [round(0x40 * (fx + item.x * cos - item.y * sin)),
+                                           round(0x40 * (fy + item.x * sin + item.y * cos))])
+            bitmap = font._render_glyph(item.glyph_index, flags, mode)
+            if bitmap.buffer.size:
+                glyphs.append((bitmap.buffer, bitmap.left, bitmap.top))
+        if not glyphs:
+            return None, 0, 0
+        left = min(g[1] for g in glyphs)
+        top = max(g[2] for g in glyphs)
+        width = max(g[1] + g[0].shape[1] for g in glyphs) - left
+        height = top - min(g[2] - g[0].shape[0] for g in glyphs)
+        # Agg blends one colour over itself: coverage a then b gives 1 - (1 - a)(1 - b).
+        clear = np.ones((height, width), dtype=np.float32)  # the product of the (1 - a)
+        full = 255.0 if aa else 1.0
+        for buffer, gl, gt in glyphs:
+            rows, cols = buffer.shape
+            clear[top - gt:top - gt + rows, gl - left:gl - left + cols] *= 1 - buffer / full
+        return np.round((1 - clear) * 255).astype(np.uint8), left, top
+
+
+class _PanelCanvas(FigureCanvasAgg):
+    """An Agg canvas that draws with :class:`_PanelRenderer`."""
+
+    def get_renderer(self):
+        w, h = self.get_width_height(physical=True)
+        key = w, h, self.figure.dpi
+        if self._lastKey != key:
+            self.renderer = _PanelRenderer(w, h, self.figure.dpi)
+            self._lastKey = key
+        return self.renderer
+
+
+def _png(rgba: np.ndarray) -> bytes:
+    """A PNG of an image (rows x columns x RGBA, uint8): RGB when it is opaque, rows unfiltered,
+    deflated at level 1. A third of the time Pillow takes at its lightest compression, for a
+    file of about the same size: a slider redraw is worth more than a few kilobytes."""
+    height, width, _ = rgba.shape
+    opaque = bool(np.all(rgba[..., 3] == 255))
+    pixels = rgba[..., :3] if opaque else rgba
+    rows = np.zeros((height, 1 + width * pixels.shape[2]), dtype=np.uint8)  # filter 0: none
+    rows[:, 1:] = pixels.reshape(height, -1)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 2 if opaque else 6, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
+            + chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)) + chunk(b"IEND", b""))
 
 
 def _title(ax):
@@ -53,30 +212,30 @@ class _RowLayout:
 
     Constrained layout would keep the labels inside the figure too, but it measures every
     artist twice per draw and doubles a slider's redraw time. Here only the strings that sit
-    in the margins are measured (tick labels, axis labels, the titles), from a cache of text
-    sizes, and the axes and their axis labels are placed from those sizes; matplotlib then
-    need not search for the axis labels' places either.
+    in the margins are measured (tick labels, axis labels, the titles), from the panels' cache
+    of text extents, and the axes and their axis labels are placed from those sizes; matplotlib
+    then need not search for the axis labels' places either. The axes' sides and the axis
+    labels' offsets fall on whole pixels (at the figure's dpi): when a margin changes, the texts
+    that move with it keep their place within a pixel, and the panels' renderer draws them
+    from its cache.
     """
 
     PAD = 5.0  # px (at 100 dpi) kept free at the figure's edge and between neighbours
 
     def __init__(self, fig, axes, titles=()):
-        from matplotlib.backends.backend_agg import RendererAgg
-
         self.fig, self.axes, self.titles = fig, list(axes), list(titles)
-        self._renderer = RendererAgg(1, 1, fig.dpi)
-        self._sizes: dict = {}
+        self._renderers: dict = {}
 
     def _size(self, text: str, prop) -> tuple[float, float]:
         """Width and height (px) of ``text`` set in ``prop``; several lines stacked."""
-        key = (text, hash(prop))
-        if key not in self._sizes:
-            lines = text.split("\n")
-            line_h = self._renderer.get_text_width_height_descent("lp", prop, False)[1]
-            w = max(self._renderer.get_text_width_height_descent(
-                s, prop, s.count("$") >= 2 and s.count("$") % 2 == 0)[0] for s in lines)
-            self._sizes[key] = (w, line_h * (1 + 1.2 * (len(lines) - 1)))
-        return self._sizes[key]
+        dpi = self.fig.dpi
+        if dpi not in self._renderers:
+            self._renderers[dpi] = _PanelRenderer(1, 1, dpi)
+        measure = self._renderers[dpi].get_text_width_height_descent
+        lines = text.split("\n")
+        line_h = measure("lp", prop, False)[1]
+        w = max(measure(s, prop, s.count("$") >= 2 and s.count("$") % 2 == 0)[0] for s in lines)
+        return w, line_h * (1 + 1.2 * (len(lines) - 1))
 
     @staticmethod
     def _tick_labels(axis) -> list[str]:
@@ -107,8 +266,8 @@ class _RowLayout:
             xlab = ax.xaxis.label
             xlab_h = self._size(xlab.get_text(), xlab.get_fontproperties())[1] \
                 if xlab.get_text() else 0.0
-            ylabel_at.append(yreach + yw + label_pad)
-            xlabel_at.append(xreach + xh + ax.xaxis.labelpad * fig.dpi / 72)
+            ylabel_at.append(math.ceil(yreach + yw + label_pad))
+            xlabel_at.append(math.ceil(xreach + xh + ax.xaxis.labelpad * fig.dpi / 72))
             # An end tick label reaches half its width past the axes' side.
             lefts.append(max(ylabel_at[-1] + ylab_h, xw / 2))
             rights.append(xw / 2)
@@ -119,12 +278,14 @@ class _RowLayout:
                     top = max(top, 4 * fig.dpi / 72 + self._size(t.get_text(),
                                                                  t.get_fontproperties())[1])
             tops.append(top)
-        left = pad + lefts[0]
-        gaps = [pad + rights[k - 1] + lefts[k] for k in range(1, len(self.axes))]
+        # Whole pixels: each side of an axes at or beyond what its labels need, and an even
+        # width and height, so that what is centred on an axes is too.
+        left = math.ceil(pad + lefts[0])
+        gaps = [math.ceil(pad + rights[k - 1] + lefts[k]) for k in range(1, len(self.axes))]
         right = pad + rights[-1]
-        bottom, top = pad + max(bottoms), pad + max(tops)
-        axes_w = (width - left - right - sum(gaps)) / len(self.axes)
-        axes_h = height - bottom - top
+        bottom, top = math.ceil(pad + max(bottoms)), pad + max(tops)
+        axes_w = 2 * math.floor((width - left - right - sum(gaps)) / len(self.axes) / 2)
+        axes_h = 2 * math.floor((height - bottom - top) / 2)
         if axes_w <= 0 or axes_h <= 0:
             raise ValueError("the figure is too small for its labels")
         x = left
@@ -153,6 +314,8 @@ class LoopView:
         Frequencies of the Bode plot (rad/s); default 0.1 to 10⁵ rad/s.
     figsize : (float, float)
         Inches.
+    dpi : float
+        Pixels per inch of the layout; :meth:`set_dpi` changes it (a gain panel sets its own).
     n : int
         Samples of the step response.
     gain_scale : {"dB", "log"}
@@ -161,13 +324,14 @@ class LoopView:
     """
 
     def __init__(self, *, ylabel: str = "output / reference", omega=None,
-                 figsize=(10.0, 3.4), n: int = 600, gain_scale: str = "dB"):
+                 figsize=(10.0, 3.4), dpi: float = 100.0, n: int = 600,
+                 gain_scale: str = "dB"):
         if gain_scale not in ("dB", "log"):
             raise ValueError(f"gain_scale must be 'dB' or 'log', got {gain_scale!r}")
         self.gain_scale = gain_scale
         self.w = np.logspace(-1, 5, 300) if omega is None else np.asarray(omega, dtype=float)
         self.n = n
-        self.fig = Figure(figsize=figsize)
+        self.fig = Figure(figsize=figsize, dpi=dpi)
         self.ax_step, self.ax_bode = self.fig.subplots(1, 2)
         (self.step_line,) = self.ax_step.plot([], [], color="tab:blue")
         self.final_line = self.ax_step.axhline(1.0, color="0.5", ls=LEVEL, lw=0.6,
@@ -212,6 +376,12 @@ class LoopView:
                      for ax in (self.ax_step, self.ax_bode)]
         self._layout = _RowLayout(self.fig, (self.ax_step, self.ax_bode),
                                   (self.step_title, self.bode_title))
+        self._layout.fit()
+
+    def set_dpi(self, dpi: float) -> None:
+        """Lay the figure out for ``dpi`` pixels per inch, the resolution it is rendered at
+        (its margins then fall on whole pixels of the image)."""
+        self.fig.set_dpi(dpi)
         self._layout.fit()
 
     def update(self, T, label: str = "") -> Figure:
@@ -278,11 +448,13 @@ class TraceView:
         Supply limit (V), drawn at ±``v_max``.
     figsize : (float, float)
         Inches.
+    dpi : float
+        Pixels per inch of the layout; :meth:`set_dpi` changes it (a gain panel sets its own).
     """
 
     def __init__(self, *, ylabel: str = "θa (rad, motor)", v_max: float = 24.0,
-                 figsize=(10.0, 3.4)):
-        self.fig = Figure(figsize=figsize)
+                 figsize=(10.0, 3.4), dpi: float = 100.0):
+        self.fig = Figure(figsize=figsize, dpi=dpi)
         self.ax_y, self.ax_v = self.fig.subplots(1, 2, sharex=True)
         (self.y_line,) = self.ax_y.plot([], [], color="tab:blue", lw=1.2)
         self.target_line = self.ax_y.axhline(0.0, color="0.4", ls=LEVEL, lw=0.8,
@@ -311,6 +483,12 @@ class TraceView:
         self.ax_y.legend(loc="lower right", fontsize=8)
         self.ax_v.legend(loc="lower right", bbox_to_anchor=(1.0, 0.1), fontsize=8)
         self._layout = _RowLayout(self.fig, (self.ax_y, self.ax_v), (self.title_y,))
+        self._layout.fit()
+
+    def set_dpi(self, dpi: float) -> None:
+        """Lay the figure out for ``dpi`` pixels per inch, the resolution it is rendered at
+        (its margins then fall on whole pixels of the image)."""
+        self.fig.set_dpi(dpi)
         self._layout.fit()
 
     def update(self, result, label: str = "") -> Figure:

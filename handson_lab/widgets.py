@@ -30,24 +30,18 @@ from __future__ import annotations
 import io
 import math
 import os
-import struct
 import traceback
-import zlib
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 import control
 import ipywidgets as W
-import matplotlib as mpl
 import numpy as np
 import traitlets
-from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.figure import Figure
-from matplotlib.font_manager import fontManager, get_font
-from matplotlib.ft2font import FT2Font, RenderMode
 
 from .style import format_quantity
-from .views import LoopView
+from .views import LoopView, _PanelCanvas, _png
 
 __all__ = ["Gain", "GainSlider", "GainPanel", "gain_panel", "grid_panel", "is_headless",
            "render_png", "MAX_PRESSES"]
@@ -127,155 +121,6 @@ def _as_gain(name, spec) -> Gain:
         raise ValueError(
             f"gain {name!r}: give a Gain(min, max, value, ...) or a tuple (min, max, value), "
             f"got {spec!r}") from None
-
-
-#: Text rasters drawn by panels, kept across redraws and figures: (string, font, size, dpi,
-#: angle, antialiasing, hinting, place within a pixel) -> (coverage mask, left, top).
-_TEXT_RASTERS: dict = {}
-#: Text extents (width, height, descent in px) by (string, font, dpi, hinting).
-_TEXT_METRICS: dict = {}
-#: Ascent, descent and line gap (px) of a font by (font, dpi).
-_FONT_HEIGHTS: dict = {}
-_TEXT_CACHE_SIZE = 8192  # entries of each cache; a full cache starts again empty
-
-
-class _PanelRenderer(RendererAgg):
-    """An Agg renderer that keeps what it has rasterized of each text.
-
-    Drawing text is most of a panel's redraw: laying out each string and rendering each glyph
-    (matplotlib does both again on every draw). This renderer keeps each text's coverage (one
-    mask per string, font, size, angle and place within a pixel) and its extents, so that a
-    redraw pays for new texts only: a title that changes, a tick label at a new place. A mask
-    holds the glyphs as matplotlib renders and places them, and Agg blends it as it blends
-    glyphs: the image is matplotlib's to one level of 255 (a few levels where the glyphs of a
-    rotated text overlap). Mathtext and TeX are drawn by matplotlib as usual, as is all text
-    on a matplotlib whose glyph interface is not the one known here (3.11:
-    ``FT2Font._layout``, ``_set_transform`` and ``_render_glyph``).
-    """
-
-    _glyph_api = all(hasattr(FT2Font, name) for name in ("_layout", "_render_glyph",
-                                                         "_set_transform"))
-
-    def get_text_width_height_descent(self, s, prop, ismath):
-        if ismath:
-            return super().get_text_width_height_descent(s, prop, ismath)
-        key = (s, hash(prop), self.dpi, mpl.rcParams["text.hinting"])
-        found = _TEXT_METRICS.get(key)
-        if found is None:
-            if len(_TEXT_METRICS) >= _TEXT_CACHE_SIZE:
-                _TEXT_METRICS.clear()
-            found = _TEXT_METRICS[key] = super().get_text_width_height_descent(s, prop,
-                                                                               ismath)
-        return found
-
-    def _get_font_height_metrics(self, prop):
-        """Ascent, descent and line gap (px) of the font of ``prop``, as ``Text`` reads them
-        from the font's tables when it lays a string out (matplotlib 3.11 asks the renderer
-        first, which keeps them here instead of opening the tables for every text)."""
-        key = (hash(prop), self.dpi)
-        found = _FONT_HEIGHTS.get(key)
-        if found is None:
-            found = (None, None, None)
-            font = get_font(fontManager._find_fonts_by_props(prop))
-            for table_name, gap, ascent, descent in (
-                    ("OS/2", "sTypoLineGap", "sTypoAscender", "sTypoDescender"),
-                    ("hhea", "lineGap", "ascent", "descent")):
-                table = font.get_sfnt_table(table_name)
-                if table is not None:
-                    scale = (prop.get_size_in_points() * self.dpi / 72
-                             / font.get_sfnt_table("head")["unitsPerEm"])
-                    found = (table[ascent] * scale, -table[descent] * scale, table[gap] * scale)
-                    break
-            _FONT_HEIGHTS[key] = found
-        return found
-
-    def draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
-        if ismath or not self._glyph_api:
-            return super().draw_text(gc, x, y, s, prop, angle, ismath, mtext)
-        features = mtext.get_fontfeatures() if mtext is not None else None
-        language = mtext.get_language() if mtext is not None else None
-        up = self.height - y  # FreeType's y is upwards
-        xi, yi = math.floor(x), math.floor(up)
-        fx, fy = x - xi, up - yi  # where within its pixel: the glyphs' antialiasing
-        aa = bool(gc.get_antialiased())
-        key = (s, hash(prop), self.dpi, angle, aa, mpl.rcParams["text.hinting"],
-               None if features is None else tuple(features), language, fx, fy)
-        found = _TEXT_RASTERS.get(key)
-        if found is None:
-            if len(_TEXT_RASTERS) >= _TEXT_CACHE_SIZE:
-                _TEXT_RASTERS.clear()
-            found = _TEXT_RASTERS[key] = self._rasterize(
-                s, prop, angle, aa, features, language, fx, fy)
-        mask, left, top = found
-        if mask is not None:
-            # draw_text_image's y is downwards, to the mask's bottom side (as matplotlib's).
-            self._renderer.draw_text_image(mask, xi + left,
-                                           int(self.height) - (yi + top) + mask.shape[0], 0, gc)
-
-    def _rasterize(self, s, prop, angle, aa, features, language, fx, fy):
-        """The coverage of ``s`` with its origin at (``fx``, ``fy``) px, y upwards: the glyphs
-        rendered as matplotlib renders them and united as Agg would blend them one by one."""
-        flags = get_hinting_flag()
-        size = prop.get_size_in_points()
-        cos, sin = math.cos(math.radians(angle)), math.sin(math.radians(angle))
-        rotation = (0x10000 * np.array([[cos, -sin], [sin, cos]])).round().astype(int)
-        mode = RenderMode.NORMAL if aa else RenderMode.MONO
-        glyphs, sized = [], set()
-        for item in self._prepare_font(prop)._layout(s, flags=flags, features=features,
-                                                     language=language):
-            font = item.ft_object
-            if id(font) not in sized:  # a fallback font may take over some glyphs
-                font.set_size(size, self.dpi)
-                sized.add(id(font))
-            font._set_transform(rotation, [round(0x40 * (fx + item.x * cos - item.y * sin)),
-                                           round(0x40 * (fy + item.x * sin + item.y * cos))])
-            bitmap = font._render_glyph(item.glyph_index, flags, mode)
-            if bitmap.buffer.size:
-                glyphs.append((bitmap.buffer, bitmap.left, bitmap.top))
-        if not glyphs:
-            return None, 0, 0
-        left = min(g[1] for g in glyphs)
-        top = max(g[2] for g in glyphs)
-        width = max(g[1] + g[0].shape[1] for g in glyphs) - left
-        height = top - min(g[2] - g[0].shape[0] for g in glyphs)
-        # Agg blends one colour over itself: coverage a then b gives 1 - (1 - a)(1 - b).
-        clear = np.ones((height, width), dtype=np.float32)  # the product of the (1 - a)
-        full = 255.0 if aa else 1.0
-        for buffer, gl, gt in glyphs:
-            rows, cols = buffer.shape
-            clear[top - gt:top - gt + rows, gl - left:gl - left + cols] *= 1 - buffer / full
-        return np.round((1 - clear) * 255).astype(np.uint8), left, top
-
-
-class _PanelCanvas(FigureCanvasAgg):
-    """An Agg canvas that draws with :class:`_PanelRenderer`."""
-
-    def get_renderer(self):
-        w, h = self.get_width_height(physical=True)
-        key = w, h, self.figure.dpi
-        if self._lastKey != key:
-            self.renderer = _PanelRenderer(w, h, self.figure.dpi)
-            self._lastKey = key
-        return self.renderer
-
-
-def _png(rgba: np.ndarray) -> bytes:
-    """A PNG of an image (rows x columns x RGBA, uint8): RGB when it is opaque, rows unfiltered,
-    deflated at level 1. A third of the time Pillow takes at its lightest compression, for a
-    file of about the same size: a slider redraw is worth more than a few kilobytes."""
-    height, width, _ = rgba.shape
-    opaque = bool(np.all(rgba[..., 3] == 255))
-    pixels = rgba[..., :3] if opaque else rgba
-    rows = np.zeros((height, 1 + width * pixels.shape[2]), dtype=np.uint8)  # filter 0: none
-    rows[:, 1:] = pixels.reshape(height, -1)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
-
-    header = struct.pack(">IIBBBBB", width, height, 8, 2 if opaque else 6, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
-            + chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)) + chunk(b"IEND", b""))
 
 
 def render_png(fig: Figure, dpi: int = 80) -> bytes:
@@ -400,7 +245,9 @@ class GainPanel:
     view : object, optional
         Something with ``update(result, label) -> Figure`` that redraws a persistent figure
         from what ``draw`` returns (e.g. :class:`handson_lab.views.TraceView` for robot step
-        tests); by default a system goes to a :class:`~handson_lab.views.LoopView`.
+        tests); by default a system goes to a :class:`~handson_lab.views.LoopView`. A view
+        with ``set_dpi(dpi)`` is told the panel's ``dpi``, to lay its figure out in the pixels
+        it is rendered in.
     gain_scale : {"dB", "log"}
         The default view's Bode magnitude: in dB (compared with the −3 dB line) or |T| on a
         log axis.
@@ -441,6 +288,8 @@ class GainPanel:
         self.ylabel = ylabel
         self.gain_scale = gain_scale
         self._view = view
+        if hasattr(view, "set_dpi"):  # a view laid out in the pixels it is rendered in
+            view.set_dpi(dpi)
         # One description width and one readout width for the panel: aligned tracks.
         names = {name: g.description or name for name, g in self.gains.items()}
         description_width = f"{max(len(s) for s in names.values()) * 0.7 + 1.5:.1f}em"
@@ -497,7 +346,7 @@ class GainPanel:
                                   + "</pre>")
             return self.pngs
         if isinstance(figs, control.LTI) and self._view is None:
-            self._view = LoopView(ylabel=self.ylabel, gain_scale=self.gain_scale)
+            self._view = LoopView(ylabel=self.ylabel, gain_scale=self.gain_scale, dpi=self.dpi)
         if self._view is not None:
             self.pngs = [render_png(self._view.update(figs, self._label()), self.dpi)]
         else:

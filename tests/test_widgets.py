@@ -277,8 +277,8 @@ def test_a_redraw_rasterizes_only_the_texts_it_has_not_drawn_before(monkeypatch)
     fig = _texty_figure()
     widgets.render_png(fig, 72)
     drawn = []
-    rasterize = widgets._PanelRenderer._rasterize
-    monkeypatch.setattr(widgets._PanelRenderer, "_rasterize",
+    rasterize = views._PanelRenderer._rasterize
+    monkeypatch.setattr(views._PanelRenderer, "_rasterize",
                         lambda self, s, *a: drawn.append(s) or rasterize(self, s, *a))
     first = widgets.render_png(fig, 72)
     assert drawn == []  # nothing changed: every text from the cache
@@ -299,3 +299,36 @@ def test_a_pyplot_figure_gets_its_canvas_back():
         assert fig.canvas is canvas and plt.fignum_exists(fig.number)
     finally:
         plt.close(fig)
+
+
+def test_a_panel_lays_its_view_out_on_whole_pixels_of_its_image():
+    panel = GainPanel({"Kp": Gain(1e-3, 3e3, 0.49, log=True)},
+                      lambda Kp: control.feedback(Kp * G, 1), dpi=72)
+    fig = panel._view.fig
+    assert fig.dpi == 72
+    assert _pixels(panel.pngs[0]).shape[:2] == (int(fig.get_figheight() * 72),
+                                                int(fig.get_figwidth() * 72))
+    for ax in fig.axes:
+        x0, y0, x1, y1 = ax.get_window_extent().extents
+        np.testing.assert_allclose([x0, y0, x1, y1], np.round([x0, y0, x1, y1]), atol=1e-6)
+        for label in (ax.xaxis.label, ax.yaxis.label):  # inside the image
+            box = label.get_window_extent(fig.canvas.get_renderer())
+            assert 0 <= box.x0 and box.x1 <= fig.bbox.width and 0 <= box.y0
+
+
+def test_texts_that_a_changed_margin_moves_come_from_the_cache(monkeypatch):
+    view = views.LoopView(dpi=72)
+    # y tick labels 0.00 ... 1.25 for the first, -0.5 ... 2.0 for the second (overshoot)
+    T_slow, T_fast = control.tf([50.0], [1.0, 50.0]), control.tf([100.0], [1.0, 4.0, 100.0])
+    widgets.render_png(view.update(T_slow, "k"), 72)
+    before = view.ax_step.get_window_extent().x0
+    drawn = []
+    rasterize = views._PanelRenderer._rasterize
+    monkeypatch.setattr(views._PanelRenderer, "_rasterize",
+                        lambda self, s, *a: drawn.append(s) or rasterize(self, s, *a))
+    widgets.render_png(view.update(T_fast, "k"), 72)
+    assert view.ax_step.get_window_extent().x0 != before  # the labels moved the axes ...
+    same = [t.get_text() for ax in view.fig.axes for t in
+            [ax.xaxis.label, ax.yaxis.label, *ax.get_legend().get_texts()]]
+    assert len(same) == 8 and not set(same) & set(drawn)  # ... and what moved with them
+    assert "0.5" in drawn  # is in the cache; a new tick label is not
