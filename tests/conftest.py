@@ -41,3 +41,16 @@ def run_once(tmp_path_factory):
         return folder, json.loads(done.read_text())
 
     return run
+
+
+def stub_messages(source: str) -> list[str]:
+    """The messages of the stubs' ``raise NotImplementedError(...)`` in a cell of a student
+    edition (for the tests that check what an unsolved edition says)."""
+    from handson_lab import markup
+
+    found = []
+    for node in markup.parse_code(source).body:
+        exc = getattr(node, "exc", None)
+        if exc is not None and getattr(exc.func, "id", "") == "NotImplementedError":
+            found.append(exc.args[0].value)
+    return found

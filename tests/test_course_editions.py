@@ -20,6 +20,7 @@ import pytest
 from handson_lab import answers, grading, markup, student
 from handson_lab.answers import EXPECTED_KEYS, read_key
 from handson_lab.student import edition as edition_module
+from conftest import stub_messages
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9]*.ipynb"))
@@ -113,16 +114,6 @@ def test_student_edition_shows_no_value_of_the_key(course, path, tmp_path):
                                         if a.module == _module(path)]) == []
 
 
-def _stub_messages(source: str) -> list[str]:
-    """The messages of the stubs' ``raise NotImplementedError(...)`` in a cell."""
-    found = []
-    for node in markup.parse_code(source).body:
-        exc = getattr(node, "exc", None)
-        if exc is not None and getattr(exc.func, "id", "") == "NotImplementedError":
-            found.append(exc.args[0].value)
-    return found
-
-
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_student_edition_stubs_each_exercise_and_fills_back_to_the_solution(path):
     solution = nbformat.read(path, as_version=4)
@@ -143,7 +134,7 @@ def test_student_edition_stubs_each_exercise_and_fills_back_to_the_solution(path
             assert ed.source == f"**{label}** — {student.TEXT_STUB}", i
             continue
         assert markup.parse_code(ed.source) is not None, i
-        messages = _stub_messages(ed.source)
+        messages = stub_messages(ed.source)
         assert len(messages) == len(markup.regions(sol)) > 0, i
         assert all(m.startswith(f"{label}: ") for m in messages), (i, messages)
     # every pre-lab exercise of the module has something to do (pre-lab 1 of Module 1 is prose)

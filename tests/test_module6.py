@@ -14,6 +14,7 @@ from handson_lab.answers import ANSWERS_ENV, EXPECTED_KEYS, Answer
 from handson_lab.cli import execute
 from handson_lab.matlog import SAMPLE_LOGS_ENV, sample_logs
 from handson_lab.student import edition as edition_module
+from conftest import stub_messages
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "notebooks" / "06_force_bandwidth.ipynb"
@@ -78,16 +79,6 @@ def test_module_6_runs_with_the_real_logs(tmp_path):
     assert took < 2 * BUDGET
 
 
-def _stub_messages(source: str) -> list[str]:
-    """The messages of the stubs' ``raise NotImplementedError(...)`` in a cell."""
-    found = []
-    for node in markup.parse_code(source).body:
-        exc = getattr(node, "exc", None)
-        if exc is not None and getattr(exc.func, "id", "") == "NotImplementedError":
-            found.append(exc.args[0].value)
-    return found
-
-
 def test_module_6_markup_and_student_edition():
     solution = nbformat.read(NOTEBOOK, as_version=4)
     assert markup.check_markup(solution, "m6") == []
@@ -102,7 +93,7 @@ def test_module_6_markup_and_student_edition():
         meta = markup.nbgrader_meta(sol)
         if meta and sol.cell_type == "code":
             label = markup.exercise_of(meta["grade_id"])[1]
-            messages = _stub_messages(ed.source)
+            messages = stub_messages(ed.source)
             assert len(messages) == len(markup.regions(sol)) > 0, meta["grade_id"]
             assert all(m.startswith(f"{label}: ") for m in messages), messages
         elif meta:
