@@ -225,6 +225,19 @@ def main(argv=None):
           f"24 trials: {t6.mean():.2f} s per trial -> EXTRAPOLATED to 24 trials: {t6_24:.1f} s")
     print(f"speed ratio (python-control extrapolated / handson_lab with the full chain): "
           f"{t6_24 / best6:.0f}x  (goal >= 50x)")
+    # like for like: the virtual robot on what python-control expresses (the Module 6 loop, the
+    # force filter on the force, no counts, hold, dead zone, capture unit, noise)
+    like = r6.replace(chain=r6.chain.replace(hall_counts=False, auto_zero=0.0, hold=0.0,
+                                             dead_zone=0.0, velocity="filtered", enable_at=0.0),
+                      encoder_quantization=False, force_quantization=False, sensor_noise=False,
+                      velocity_filter=False)
+    best_like = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        sine_sweep(like, preset("module6").controller, AMPLITUDE, BIAS, frequencies=freqs)
+        best_like = min(best_like, time.perf_counter() - t0)
+    print(f"handson_lab on that same reduced loop (force filter in the loop, no chain steps): "
+          f"{best_like:.3f} s; like-for-like ratio {t6_24 / best_like:.0f}x  (goal >= 50x)")
 
 
 if __name__ == "__main__":

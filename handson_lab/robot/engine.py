@@ -425,7 +425,7 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
                 np.subtract(counts, prev, out=dcnt)
                 if not quant_e:                      # no counts, no edges: the exact difference
                     np.copyto(state[lay.capture], dcnt)
-                elif dcnt.any():
+                else:                                # (some trial of a batch moves most samples)
                     np.not_equal(dcnt, 0.0, out=moved)
                     np.maximum(counts, prev, out=lvl)            # the count boundary crossed
                     last = state[lay.counts_angle_prev]
