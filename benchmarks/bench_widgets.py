@@ -24,8 +24,10 @@ from handson_lab.widgets import Gain, GainPanel, grid_panel
 
 
 def timed_moves(panel, moves):
-    """Wall-clock and CPU seconds of each move (the CPU time is this process's: on a shared
-    machine it is what the redraw costs, the wall clock also counts the waits for a core)."""
+    """Wall-clock and CPU seconds of each move. The CPU time is this process's, all threads:
+    on a shared machine the wall clock also counts the waits for a core; above the wall clock
+    it counts OpenBLAS's helper threads, which spin beside even 5 x 5 matrix products
+    (``OPENBLAS_NUM_THREADS=1`` stops them)."""
     times, cpu = [], []
     for name, value in moves:
         t0, c0 = time.perf_counter(), time.process_time()
