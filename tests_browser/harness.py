@@ -147,6 +147,7 @@ class LabServer:
             {"@jupyterlab/notebook-extension:tracker": {"windowingMode": "none"}}))
         env = {k: v for k, v in os.environ.items() if not k.startswith(("JUPYTER", "JPY_"))}
         env.pop("HANDSON_LAB_HEADLESS", None)  # a person is at this screen: sliders must move
+        env.setdefault("OPENBLAS_NUM_THREADS", "1")  # as tools/lab.py: `make lab`'s kernels
         env.update(
             MPLBACKEND="module://matplotlib_inline.backend_inline",  # as `make lab` sets it
             JUPYTER_CONFIG_DIR=str(config_dir),

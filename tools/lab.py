@@ -51,6 +51,9 @@ def lab_env(env=os.environ) -> dict[str, str]:
     # Figures inline in the notebook; make exports MPLBACKEND=Agg for its other targets.
     out["MPLBACKEND"] = "module://matplotlib_inline.backend_inline"
     out.pop("HANDSON_LAB_HEADLESS", None)  # a person is at this screen: the sliders move
+    # the panels' small matrices run slower and spikier on OpenBLAS's threads (on two cores a
+    # slider's round trip: median 61 -> 54 ms, maximum 259 -> 92 ms with one thread)
+    out.setdefault("OPENBLAS_NUM_THREADS", "1")
     return out
 
 

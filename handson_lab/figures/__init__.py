@@ -7,8 +7,8 @@ Import a figure from its file: ``from handson_lab.figures.bandwidth import ampli
 from .._lazy import lazy_exports
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
-    "bandwidth": ("BOUND", "amplitude_plot", "bound_plot", "real_virtual_plot", "ln_db_plot",
-                  "remedy_plot"),
+    "bandwidth": ("BOUND", "BoundView", "amplitude_plot", "bound_plot", "real_virtual_plot",
+                  "ln_db_plot", "remedy_plot"),
     "cascade": ("cascade_diagram", "impedance_bode_plot", "backdrive_plot", "stable_region_plot",
                 "contact_stiffness_plot", "mass_spring_plot", "WallView"),
     "impedance": ("ImpedanceGainView", "impedance_bode_figure", "impedance_comparison_figure",

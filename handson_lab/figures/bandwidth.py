@@ -21,8 +21,8 @@ from ..measure.sweep import HALF_POWER_DB, measured_bandwidth
 from ..plots import gain_plot
 from ..style import INSTANT, LEVEL, MINUS, REF_COLOR
 
-__all__ = ["BOUND", "amplitude_plot", "bound_plot", "real_virtual_plot", "ln_db_plot",
-           "remedy_plot"]
+__all__ = ["BOUND", "BoundView", "amplitude_plot", "bound_plot", "real_virtual_plot",
+           "ln_db_plot", "remedy_plot"]
 
 #: Line style of the speed bound (a limit that is neither a level nor a frequency).
 BOUND = "-."
@@ -131,6 +131,55 @@ def bound_plot(runs, bound=None, *, extra=None, title: str | None = None) -> Fig
         _legend_below(ax)
     _db_limits(ax, np.concatenate([s.gains_db for s in sweeps]))
     return fig
+
+
+class BoundView:
+    """:func:`bound_plot` drawn once for a slider panel; :meth:`update` moves the speed-bound
+    lines to another :class:`~handson_lab.experiments.bandwidth.SlewBound`.
+
+    Nothing else on the figure depends on the bound (the gains are measured, the axes' limits
+    are the gains' and the -3 dB level's, the legend names the bound without its numbers), so
+    the figure is laid out once (constrained, at the panel's ``dpi``) and then keeps its
+    places: a move redraws it without a layout pass (four times faster than a new
+    ``bound_plot``, the same pixels).
+
+    Parameters
+    ----------
+    runs : AmplitudeRuns
+    bound : SlewBound
+        The bound drawn first.
+    title : str, optional
+    dpi : float
+        The panel's resolution (:class:`handson_lab.widgets.GainPanel`'s ``dpi``).
+    """
+
+    def __init__(self, runs, bound, *, title: str | None = None, dpi: float = 72):
+        self.runs = runs
+        self.fig = bound_plot(runs, bound, title=title)
+        self.fig.set_dpi(dpi)
+        self.lines = [line for line in self.fig.axes[0].lines if line.get_linestyle() == BOUND]
+        if len(self.lines) != len(runs.names):
+            raise AssertionError("bound_plot draws one bound line per run")
+        # where each bound reaches -3 dB, written on the plot: it says where a bound went when
+        # its line has left the axes (a stiff sensor puts it above them)
+        self.note = self.fig.axes[0].text(0.01, 0.02, "", transform=self.fig.axes[0].transAxes,
+                                          fontsize=8, va="bottom", ha="left")
+        self._write(bound)
+        self.fig.draw_without_rendering()  # the constrained layout, once
+        self.fig.set_layout_engine(None)  # no engine: savefig draws once, nothing moves
+
+    def _write(self, bound) -> None:
+        self.note.set_text("speed bound at " + ", ".join(
+            f"{self.runs.amplitude(n):g} N: {float(bound.frequency(self.runs.amplitude(n))):.1f} Hz"
+            for n in self.runs.names))
+
+    def update(self, bound, label: str = "") -> Figure:
+        """Move the bound lines to ``bound``; returns the figure."""
+        for line, name in zip(self.lines, self.runs.names):
+            f = np.asarray(line.get_xdata(), dtype=float)
+            line.set_ydata(20 * np.log10(bound.gain(f, self.runs.amplitude(name))))
+        self._write(bound)
+        return self.fig
 
 
 def real_virtual_plot(real, virtual, *, title: str | None = None,
