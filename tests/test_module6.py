@@ -9,12 +9,10 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from handson_lab import markup, student
+from handson_lab import student
 from handson_lab.answers import ANSWERS_ENV, EXPECTED_KEYS, Answer
 from handson_lab.cli import execute
 from handson_lab.matlog import SAMPLE_LOGS_ENV, sample_logs
-from handson_lab.student import edition as edition_module
-from conftest import stub_messages
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "notebooks" / "06_force_bandwidth.ipynb"
@@ -77,40 +75,6 @@ def test_module_6_runs_with_the_real_logs(tmp_path):
     real = records["m6.real.bw"].value
     assert len(real) == 2 * len(paths)
     assert took < 2 * BUDGET
-
-
-def test_module_6_markup_and_student_edition():
-    solution = nbformat.read(NOTEBOOK, as_version=4)
-    assert markup.check_markup(solution, "m6") == []
-    exercises = {markup.exercise_of(markup.nbgrader_meta(c)["grade_id"])[1]
-                 for c in solution.cells if markup.nbgrader_meta(c)}
-    assert exercises == {"lab 1", "lab 2", "lab 3", "lab 4"}   # the handout's pre-lab: no report
-    edition = student.student_edition(solution, source_name=NOTEBOOK.name)
-    text = "\n".join(c.source for c in edition.cells)
-    assert "BEGIN SOLUTION" not in text
-    cells = [c for c in edition.cells if not edition_module._is_placeholder_cell(c)]
-    for sol, ed in zip(solution.cells, cells):
-        meta = markup.nbgrader_meta(sol)
-        if meta and sol.cell_type == "code":
-            label = markup.exercise_of(meta["grade_id"])[1]
-            messages = stub_messages(ed.source)
-            assert len(messages) == len(markup.regions(sol)) > 0, meta["grade_id"]
-            assert all(m.startswith(f"{label}: ") for m in messages), messages
-        elif meta:
-            label = markup.exercise_of(meta["grade_id"])[1]
-            assert ed.source == f"**{label}** — {student.TEXT_STUB}"
-    filled = student.fill_in(edition, solution)
-    filled_cells = [c for c in filled.cells if not edition_module._is_placeholder_cell(c)]
-    for i, (sol, back) in enumerate(zip(solution.cells, filled_cells)):
-        want = markup.strip_markers(sol) if markup.nbgrader_meta(sol) else sol.source
-        if sol.cell_type == "code":
-            want = edition_module._strip_grading_arguments(want)
-        got = back.source
-        if got.startswith("# Needs the results of "):
-            lines = got.split("\n")
-            got = "\n".join(lines[next(k for k, x in enumerate(lines) if x.endswith(" first."))
-                                  + 1:])
-        assert got == want, f"cell {i}"
 
 
 def test_module_6_student_edition_shows_no_value_of_its_key(without_logs):

@@ -36,22 +36,11 @@ from typing import Sequence
 import numpy as np
 
 from .._args import finite_array, positive
+from .sine import _samples
 
 __all__ = ["phasor", "ImpedanceEstimate", "impedance_at", "impedance_from_readings",
            "ImpedanceMeasurement", "impedance_windows", "reading_impedance_windows",
            "ripple_ratio_at"]
-
-
-def _window(t, y, name: str) -> tuple[np.ndarray, np.ndarray]:
-    t = finite_array(t, "t")
-    y = finite_array(y, name)
-    if t.shape != y.shape:
-        raise ValueError(f"t and {name} must have the same length, got {t.size} and {y.size}")
-    if t.size < 5:
-        raise ValueError(f"need at least 5 samples, got {t.size}")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("t must be strictly increasing")
-    return t, y
 
 
 def phasor(t, y, frequency: float, *, drift: bool = True) -> complex:
@@ -75,7 +64,7 @@ def phasor(t, y, frequency: float, *, drift: bool = True) -> complex:
     -------
     complex
     """
-    t, y = _window(t, y, "y")
+    t, y = _samples(t, y, "y")
     f = positive(frequency, "frequency")
     w = 2.0 * math.pi * f
     span = t[-1] - t[0] + float(np.median(np.diff(t)))    # the samples' whole extent

@@ -86,6 +86,20 @@ def _linear_fit(tc, y, omega, with_offset):
     return coef
 
 
+def _samples(t, y, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
+    """``t`` (s) and the signal ``name`` as float arrays, checked for a fit: finite, of one
+    length, at least 5 samples, ``t`` strictly increasing (ValueError naming the culprit)."""
+    t = finite_array(t, "t")
+    y = finite_array(y, name)
+    if t.shape != y.shape:
+        raise ValueError(f"t and {name} must have the same length, got {t.size} and {y.size}")
+    if t.size < 5:
+        raise ValueError(f"need at least 5 samples to fit a sine, got {t.size}")
+    if np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
+    return t, y
+
+
 def fit_sine(t, y, *, frequency_hint: float | None = None,
              with_offset: bool = False) -> SineFit:
     """Least-squares fit of ``a*sin(b*t + c)`` to samples, with the frequency ``b`` free.
@@ -109,14 +123,7 @@ def fit_sine(t, y, *, frequency_hint: float | None = None,
     -------
     SineFit
     """
-    t = finite_array(t, "t")
-    y = finite_array(y, "y")
-    if t.shape != y.shape:
-        raise ValueError(f"t and y must have the same length, got {t.size} and {y.size}")
-    if t.size < 5:
-        raise ValueError(f"need at least 5 samples to fit a sine, got {t.size}")
-    if np.any(np.diff(t) <= 0):
-        raise ValueError("t must be strictly increasing")
+    t, y = _samples(t, y, "y")
     if frequency_hint is not None:
         w0 = 2.0 * math.pi * positive(frequency_hint, "frequency_hint")
     else:
