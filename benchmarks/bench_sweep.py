@@ -44,6 +44,14 @@ RTOL = 1e-4
 SETTLE, TRIAL, LOG = 0.5, 4.0, 0.02
 
 
+def _loop_parts(robot: Robot):
+    """What both continuous-time loops need: parameters, plant, its matrices and size, the
+    rotor speed's index, the deflection row, and the filter b/(z - a)'s ``a``, ``b``."""
+    p, pm = robot.params, robot.plant
+    a_f, b_f = robot.velocity_filter()
+    return p, pm, pm.A, pm.B, pm.A.shape[0], pm.index("omega_a"), pm.c_deflection, a_f, b_f
+
+
 def continuous_closed_loop(robot: Robot, frequency: float):
     """The force sweep's closed loop as a continuous-time python-control system.
 
@@ -53,12 +61,7 @@ def continuous_closed_loop(robot: Robot, frequency: float):
     """
     import control
 
-    p, pm = robot.params, robot.plant
-    A, B = pm.A, pm.B
-    n = A.shape[0]
-    iw = pm.index("omega_a")
-    c_defl = pm.c_deflection
-    a_f, b_f = robot.velocity_filter()
+    p, pm, A, B, n, iw, c_defl, a_f, b_f = _loop_parts(robot)
     ts = robot.sample_time
     wc = -math.log(a_f) / ts                     # continuous corner of b/(z - a)
     kdc = b_f / (1.0 - a_f)                      # its DC gain (0.9976)
@@ -99,12 +102,7 @@ def continuous_module6_loop(robot: Robot, frequency: float):
     dead zone, counts and capture unit cannot be expressed there and are left out of both runs."""
     import control
 
-    p, pm = robot.params, robot.plant
-    A, B = pm.A, pm.B
-    n = A.shape[0]
-    iw = pm.index("omega_a")
-    c_defl = pm.c_deflection
-    a_f, b_f = robot.velocity_filter()
+    p, pm, A, B, n, iw, c_defl, a_f, b_f = _loop_parts(robot)
     wc = -math.log(a_f) / robot.sample_time
     kdc = b_f / (1.0 - a_f)
     gains = preset("module6").gains

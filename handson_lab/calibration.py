@@ -51,13 +51,13 @@ from dataclasses import dataclass
 
 from .controllers import lab_force_cascade, lab_velocity_pi
 from .device import IDENTIFIED_DEVICE, PAPER_DEVICE
-from .experiments import continuous_force, force_bandwidth_sweep, sine_sweep, speed_test
+from .experiments import (continuous_force, force_bandwidth_sweep, sine_sweep, speed_test,
+                          velocity_bode_test)
 from .params import ParameterSet
 from .robot import Clamped, Detached, Robot
 
 __all__ = ["SpecCheck", "PUBLISHED", "BASIS", "CALIBRATION_FREQUENCIES", "VELOCITY_AMPLITUDE",
-           "FORCE_AMPLITUDES", "reproduce_specs", "PREDICTION_BASIS", "ORIGINAL_VELOCITY_AMPLITUDE",
-           "predict_specs"]
+           "FORCE_AMPLITUDES", "reproduce_specs", "PREDICTION_BASIS", "predict_specs"]
 
 #: What each agreement rests on (see the module docstring).
 BASIS = {
@@ -152,11 +152,6 @@ PREDICTION_BASIS = {
     "continuous force": "by construction: i_cont is defined from it",
 }
 
-#: rad/s at the gear output: the original velocity Bode test's amplitude (``Amplitude`` block,
-#: module1/Bode Test/velocity_sin.slx; original-lab.md).
-ORIGINAL_VELOCITY_AMPLITUDE = 15.0
-
-
 def predict_specs(params: ParameterSet = IDENTIFIED_DEVICE, *, seed: int = 0) -> list[SpecCheck]:
     """The published figures from the identified robot under the original presets (seconds).
 
@@ -166,12 +161,8 @@ def predict_specs(params: ParameterSet = IDENTIFIED_DEVICE, *, seed: int = 0) ->
     at 1 N and at 4 N (LAUNCH.m's largest amplitude, read as "large"); speed and continuous force
     as in :func:`reproduce_specs`. :attr:`SpecCheck.basis` says which were fitted.
     """
-    from .presets import preset
     freqs = CALIBRATION_FREQUENCIES
-    p1 = preset("module1_velocity")
-    vel = sine_sweep(p1.robot(Robot(params, Detached())), p1.controller,
-                     ORIGINAL_VELOCITY_AMPLITUDE, frequencies=freqs, signal="velocity_meas",
-                     seed=seed)
+    vel = velocity_bode_test(Robot(params), seed=seed)
     robot = Robot(params, Clamped())
     small, large = (force_bandwidth_sweep(a, robot=robot, frequencies=freqs, seed=seed)
                     for a in FORCE_AMPLITUDES)

@@ -298,7 +298,17 @@ class _RowLayout:
         return self.fig
 
 
-class LoopView:
+class _RowView:
+    """A view whose axes sit in a row laid out by :class:`_RowLayout` (``self._layout``)."""
+
+    def set_dpi(self, dpi: float) -> None:
+        """Lay the figure out for ``dpi`` pixels per inch, the resolution it is rendered at
+        (its margins then fall on whole pixels of the image)."""
+        self.fig.set_dpi(dpi)
+        self._layout.fit()
+
+
+class LoopView(_RowView):
     """A step response beside a Bode magnitude plot of one closed loop, redrawn in place.
 
     Built once; :meth:`update` moves the curves, the markers and the text to a new system
@@ -378,12 +388,6 @@ class LoopView:
                                   (self.step_title, self.bode_title))
         self._layout.fit()
 
-    def set_dpi(self, dpi: float) -> None:
-        """Lay the figure out for ``dpi`` pixels per inch, the resolution it is rendered at
-        (its margins then fall on whole pixels of the image)."""
-        self.fig.set_dpi(dpi)
-        self._layout.fit()
-
     def update(self, T, label: str = "") -> Figure:
         """Show closed loop ``T``; returns the figure."""
         kind = analysis.stability(T)
@@ -431,7 +435,7 @@ class LoopView:
         return self._layout.fit()
 
 
-class TraceView:
+class TraceView(_RowView):
     """A step test on the (virtual) robot, redrawn in place: the response over its target and
     settling band, and the voltage the controller commanded against the supply limit.
 
@@ -483,12 +487,6 @@ class TraceView:
         self.ax_y.legend(loc="lower right", fontsize=8)
         self.ax_v.legend(loc="lower right", bbox_to_anchor=(1.0, 0.1), fontsize=8)
         self._layout = _RowLayout(self.fig, (self.ax_y, self.ax_v), (self.title_y,))
-        self._layout.fit()
-
-    def set_dpi(self, dpi: float) -> None:
-        """Lay the figure out for ``dpi`` pixels per inch, the resolution it is rendered at
-        (its margins then fall on whole pixels of the image)."""
-        self.fig.set_dpi(dpi)
         self._layout.fit()
 
     def update(self, result, label: str = "") -> Figure:

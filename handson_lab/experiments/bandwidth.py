@@ -31,7 +31,8 @@ from ..measure.sweep import LAB_FREQUENCIES, Bandwidth, SweepResult
 from ..models.motor import no_load_speed
 from ..robot.virtual import Robot
 
-__all__ = ["MODULE6_AMPLITUDES", "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
+__all__ = ["ORIGINAL_VELOCITY_AMPLITUDE", "velocity_bode_test", "MODULE6_AMPLITUDES",
+           "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
            "SlewBound", "slew_bound", "RemedyGrid", "remedy_grid", "Module1Bandwidths",
            "module1_bandwidths", "SweepDifference", "sweep_difference"]
 
@@ -513,16 +514,16 @@ def module1_bandwidths(*, robot: Robot | None = None, gains: tuple[float, float]
     freqs = list(F12) + list(np.arange(13.0, 41.0))
     position = sine_sweep(robot, PD(kp, kd), math.pi, 0.0, frequencies=freqs,
                           signal="theta_a_meas", seed=seed)
-    vel = _velocity_test(robot, seed) if velocity else None
+    vel = velocity_bode_test(robot, seed) if velocity else None
     return Module1Bandwidths(position, vel, kp, kd)
 
 
 #: rad/s at the gear output: the original velocity Bode test's amplitude (the ``Amplitude``
 #: block of ``module1/Bode Test/velocity_sin.slx``; original-lab.md).
-_VELOCITY_TEST_AMPLITUDE = 15.0
+ORIGINAL_VELOCITY_AMPLITUDE = 15.0
 
 
-def _velocity_test(robot: Robot, seed):
+def velocity_bode_test(robot: Robot, seed: int | None = 0):
     """The original Module 1 velocity Bode test on ``robot`` with its motor detached:
     ``preset("module1_velocity")`` (its signal chain put on the robot), A = 15 rad/s, bias 0,
     0.5 to 20 Hz."""
@@ -532,7 +533,7 @@ def _velocity_test(robot: Robot, seed):
 
     p = preset("module1_velocity")
     return sine_sweep(p.robot(robot.replace(environment=Detached())), p.controller,
-                      _VELOCITY_TEST_AMPLITUDE, frequencies=tuple(0.5 * k for k in range(1, 41)),
+                      ORIGINAL_VELOCITY_AMPLITUDE, frequencies=tuple(0.5 * k for k in range(1, 41)),
                       signal="velocity_meas", seed=seed)
 
 

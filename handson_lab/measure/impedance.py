@@ -226,6 +226,15 @@ class ImpedanceMeasurement:
         return [[float(e.frequency), float(e.magnitude)] for e in self.estimates]
 
 
+def _records(**arrays) -> list[np.ndarray]:
+    """The named records as finite float arrays of one length (ValueError naming them)."""
+    out = [finite_array(v, k) for k, v in arrays.items()]
+    if len({a.shape for a in out}) != 1:
+        raise ValueError(f"{', '.join(arrays)} must have one length, got "
+                         f"{', '.join(str(a.size) for a in out)}")
+    return out
+
+
 def impedance_windows(t, angle, torque, windows: Sequence[tuple[float, float, float]], *,
                       label: str = "", drift: bool = True) -> ImpedanceMeasurement:
     """The impedance in each window ``(frequency Hz, start s, stop s)`` of one record.
@@ -233,12 +242,7 @@ def impedance_windows(t, angle, torque, windows: Sequence[tuple[float, float, fl
     A hand that moves at one frequency, then at the next (the handout's low, medium and high
     frequency inputs), leaves one window per frequency in the record.
     """
-    t = finite_array(t, "t")
-    angle = finite_array(angle, "angle")
-    torque = finite_array(torque, "torque")
-    if not (t.shape == angle.shape == torque.shape):
-        raise ValueError(f"t, angle and torque must have one length, got {t.size}, "
-                         f"{angle.size}, {torque.size}")
+    t, angle, torque = _records(t=t, angle=angle, torque=torque)
     found = [impedance_at(t[sel], angle[sel], torque[sel], f, drift=drift)
              for f, sel in _selections(t, windows)]
     return ImpedanceMeasurement(tuple(found), label)
@@ -252,12 +256,7 @@ def reading_impedance_windows(t, pulley_angle, deflection, windows, *, stiffness
     ``reading_response`` is a function of the frequency (Hz) giving the reading's filter
     response there (complex), or None for an unfiltered reading.
     """
-    t = finite_array(t, "t")
-    pulley_angle = finite_array(pulley_angle, "pulley_angle")
-    deflection = finite_array(deflection, "deflection")
-    if not (t.shape == pulley_angle.shape == deflection.shape):
-        raise ValueError(f"t, pulley_angle and deflection must have one length, got {t.size}, "
-                         f"{pulley_angle.size}, {deflection.size}")
+    t, pulley_angle, deflection = _records(t=t, pulley_angle=pulley_angle, deflection=deflection)
     if reading_response is not None and not callable(reading_response):
         raise ValueError("reading_response must be a function of the frequency (Hz) or None")
     found = []
