@@ -7,7 +7,7 @@ handle clamped, each computed independently of the others:
   lab's protocol :func:`lab_force_chatter_gain`): the gain from which the verdict says "not
   stable": the voltage ripple's (:func:`~handson_lab.measure.classify_run`), or, in the lab's
   protocol, ``criterion="oscillation"``: a sustained tone of the physical output above its
-  sensor's step (:func:`oscillation_verdicts`, :func:`sensor_quantum`);
+  sensor's step (:func:`~.step.oscillation_verdicts`, :func:`~.step.sensor_quantum`);
 - the **critical gain** of the loop's linear part (:func:`force_loop_critical_gain`): where an
   eigenvalue of the sampled-data loop, the signal chain's filter and hold included, reaches the
   unit circle;
@@ -33,20 +33,21 @@ import numpy as np
 from .._args import defaults, finite_array, positive
 from ..analysis import CriticalGain
 from ..controllers import LAB_FORCE_GAINS, PI
-from ..measure.verdict import (OSCILLATION_CRITERION, OscillationVerdict, RunVerdict,
-                               classify_trials, trace_oscillations, voltage_ripple)
+from ..measure.verdict import RunVerdict, classify_trials, voltage_ripple
 from ..models.environments import Clamped
-from ..robot.chain import HALL_COUNT
 from ..robot.engine import simulate
 from ..robot.signals import flexure_scale
 from ..robot.virtual import Robot
-from .step import GainSearch, _limit_of, gain_search
+# The oscillation criterion is step's (its step tests and gain searches judge by it too);
+# CRITERIA and the others stay importable from here.
+from .step import CRITERIA  # noqa: F401
+from .step import (GainSearch, _chain_of, _check_duration, _criterion, _limit_of, gain_search,
+                   oscillation_duration, oscillation_verdicts, sensor_quantum)
 
 __all__ = ["ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_RATIO",
            "LAB_CHATTER_GAINS", "LAB_CHATTER_DURATION", "staggered_set_points",
            "lab_force_chatter_gain", "force_loop_critical_gain", "noise_chatter_gain",
-           "RippleScan", "ripple_scan", "CRITERIA", "sensor_quantum", "oscillation_duration",
-           "oscillation_verdicts"]
+           "RippleScan", "ripple_scan"]
 
 
 def _checked(robot, ki_ratio, measure: str) -> float:
@@ -280,11 +281,6 @@ def lab_force_chatter_gain(robot: Robot, set_points, *, kp_grid=LAB_CHATTER_GAIN
                               reference=set_points, seeds=range(set_points.size), **kwargs)
 
 
-def _chain_of(robot: Robot):
-    """The robot's signal chain, or None for a robot without one (or with none of it on)."""
-    return robot.chain if getattr(getattr(robot, "chain", None), "active", False) else None
-
-
 def _hold_samples(robot: Robot) -> int:
     """Samples per hold of the force reading (1 without the signal chain's 1 kHz hold)."""
     hold = getattr(_chain_of(robot), "hold", 0.0)
@@ -508,77 +504,6 @@ def ripple_scan(robot: Robot, gains, ki_ratio: float = 10.0, *, measure: str = "
 #: Seconds per trial of :func:`force_chatter_gain` (the ripple criterion's; the lab's protocol
 #: judges oscillation on trials of :func:`oscillation_duration`).
 LAB_CHATTER_DURATION = defaults(force_chatter_gain, "duration")["duration"]
-
-
-# -- the oscillation criterion on the virtual robot ------------------------------------------
-#: The verdicts a chatter search can run on: the voltage ripple
-#: (:func:`~handson_lab.measure.classify_run`) or an oscillation of the physical output.
-CRITERIA = ("ripple", "oscillation")
-
-_ANGLES = {"theta_a": 1, "theta_a_meas": 1, "theta_p": 0, "theta_h": 0}
-
-
-def _criterion(criterion) -> str:
-    if criterion not in CRITERIA:
-        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
-    return criterion
-
-
-def sensor_quantum(robot: Robot, signal: str = "force") -> float:
-    """One step of the sensor that reads ``signal``, in the signal's unit: the noise scale
-    :func:`~handson_lab.measure.oscillation_verdict` judges a tone against.
-
-    - ``"force"``, ``"force_meas"`` (N): one Hall ADC count, 85/4096 N, if the signal chain
-      reads counts (``robot.chain.hall_counts``, as built: original-lab.md, "hall2Force");
-      else the plain robot's step, the paper's 0.05 N (device-facts.md; ``Robot.force_step``);
-    - ``"theta_a"``, ``"theta_a_meas"`` (rad, motor): one encoder count, 2*pi/64;
-    - ``"theta_p"``, ``"theta_h"`` (rad, pulley side): that count over the total ratio N.
-
-    Whether the quantization is switched on does not matter: this is the sensor's figure.
-    """
-    if not isinstance(robot, Robot):
-        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
-    if signal in ("force", "force_meas"):
-        return float(HALL_COUNT if getattr(_chain_of(robot), "hall_counts", False)
-                     else robot.force_step)
-    if signal in _ANGLES:
-        return float(robot.encoder_step / (1.0 if _ANGLES[signal] else robot.N))
-    raise ValueError(f"signal must be 'force', 'force_meas' or one of {tuple(_ANGLES)} (a "
-                     f"physical output with a sensor step), got {signal!r}")
-
-
-def oscillation_duration(robot: Robot, *, settle: float = 0.5, **criterion) -> float:
-    """Seconds a trial needs for the oscillation criterion: the loop's enable time (0.2 s as
-    built, ``robot.chain.enable_at``), ``settle`` s for the transient, then the
-    ``windows * window`` seconds :func:`~handson_lab.measure.oscillation_verdict` judges
-    (``criterion`` as its keywords; its defaults otherwise)."""
-    c = {**OSCILLATION_CRITERION, **criterion}
-    chain = _chain_of(robot)
-    enable = float(chain.enable_at) if chain is not None else 0.0
-    return enable + positive(settle, "settle") + positive(c["window"], "window") * c["windows"]
-
-
-def _check_duration(robot: Robot, duration: float, criterion: dict) -> None:
-    if not positive(duration, "duration") >= oscillation_duration(robot, settle=0.1, **criterion):
-        raise ValueError(f"duration ({duration:g} s) is too short for the oscillation criterion; "
-                         f"give at least oscillation_duration(robot) = "
-                         f"{oscillation_duration(robot, **criterion):.3g} s")
-
-
-def oscillation_verdicts(robot: Robot, trace, *, signals: Sequence[str] = ("force",),
-                         **criterion) -> list[OscillationVerdict]:
-    """:func:`~handson_lab.measure.oscillation_verdict` on a trace of ``robot``, one verdict
-    per trial, each signal judged against its sensor's step (:func:`sensor_quantum`).
-
-    With several ``signals`` (e.g. ``("force", "theta_a")``: the flexure's force and the motor's
-    angle) a trial oscillates if one does; its verdict is the first unstable signal's, else the
-    first signal's.
-    """
-    if not tuple(signals):
-        raise ValueError("signals must name at least one physical output")
-    per = [trace_oscillations(trace, sig, quantum=sensor_quantum(robot, sig), **criterion)
-           for sig in signals]
-    return [next((v for v in trial if v.unstable), trial[0]) for trial in zip(*per)]
 
 
 def _oscillation_searches(robot: Robot, make_controller, gains, refs, *, duration: float,

@@ -6,7 +6,10 @@ criterion :func:`handson_lab.measure.classify_run`, with ``criterion="oscillatio
 oscillation of a physical output (:func:`handson_lab.measure.oscillation_verdict`). A gain
 search (:func:`gain_search`) runs a list of gains and reports where the verdict first says "not
 stable"; Module 1's lab 2 uses it on a PD position loop (:func:`pd_chatter_gain`), Modules 2
-and 3 on a force loop (:mod:`handson_lab.experiments.force`).
+and 3 on a force loop (:mod:`handson_lab.experiments.force`). The oscillation criterion on the
+virtual robot is here too, for all of them: the step of the sensor a signal is judged against
+(:func:`sensor_quantum`), how long a trial must be (:func:`oscillation_duration`), and a
+trace's verdicts (:func:`oscillation_verdicts`).
 
 Module 1's protocol lives here once, for notebook 01 and for what Module 6 compares with
 (:func:`handson_lab.experiments.module1_bandwidths`): lab 1's gain grid
@@ -26,20 +29,23 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
 from .._args import finite_array, positive
 from ..measure.step import StepMetrics, response_metrics
-from ..measure.verdict import OSCILLATION_CRITERION, RunVerdict, classify_trials
+from ..measure.verdict import (OSCILLATION_CRITERION, OscillationVerdict, RunVerdict,
+                               classify_trials, trace_oscillations)
+from ..robot.chain import HALL_COUNT
 from ..robot.engine import simulate
 from ..robot.signals import Trace
 from ..robot.virtual import Robot
 
 __all__ = ["StepResult", "step_test", "GainSearch", "gain_search", "pd_chatter_gain",
            "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION", "LAB_PD_KP_GRID", "LAB_PD_KD_GRID",
-           "LAB_PD_VERDICT"]
+           "LAB_PD_VERDICT", "CRITERIA", "sensor_quantum", "oscillation_duration",
+           "oscillation_verdicts"]
 
 
 @dataclass
@@ -181,7 +187,7 @@ def step_test(robot: Robot, controller, step: float, *, duration: float = 1.0,
     if not math.isfinite(step) or step == 0:
         raise ValueError(f"step must be a nonzero finite number, got {step!r}")
     duration = positive(duration, "duration")
-    _check_criterion(criterion)
+    _criterion(criterion)
     if not 0 <= t_step < duration:
         raise ValueError(f"t_step must be in [0, duration), got {t_step!r}")
     step_value = float(step)
@@ -200,26 +206,93 @@ def step_test(robot: Robot, controller, step: float, *, duration: float = 1.0,
 _PHYSICAL = {"theta_a_meas": "theta_a", "force_meas": "force"}
 
 
-def _check_criterion(criterion) -> str:
-    from .force import CRITERIA          # here: force builds on this module
-
-    if criterion not in CRITERIA:
-        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
-    return criterion
-
-
 def _verdicts(robot: Robot, trace: Trace, criterion: str, signal: str, kw: dict) -> list:
     """One verdict per trial: the voltage ripple (``"ripple"``) or the oscillation of a physical
     output (``"oscillation"``; by default the output behind ``signal``, the true motor angle for
     the encoder's ``theta_a_meas``, judged against its sensor's step)."""
-    from .force import oscillation_verdicts
-
-    if _check_criterion(criterion) == "ripple":
+    if _criterion(criterion) == "ripple":
         return classify_trials(trace.t, trace.command, trace.voltage, trace.diverged_at,
                                v_max=robot.params.v_max, **kw)
     kw = dict(kw)
     kw.setdefault("signals", (_PHYSICAL.get(signal, signal),))
     return oscillation_verdicts(robot, trace, **kw)
+
+
+def _chain_of(robot: Robot):
+    """The robot's signal chain, or None for a robot without one (or with none of it on)."""
+    return robot.chain if getattr(getattr(robot, "chain", None), "active", False) else None
+
+
+
+# -- the oscillation criterion on the virtual robot ------------------------------------------
+#: The verdicts a step test or a gain search can run on: the voltage ripple
+#: (:func:`~handson_lab.measure.classify_run`) or an oscillation of the physical output.
+CRITERIA = ("ripple", "oscillation")
+
+_ANGLES = {"theta_a": 1, "theta_a_meas": 1, "theta_p": 0, "theta_h": 0}
+
+
+def _criterion(criterion) -> str:
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {CRITERIA}, got {criterion!r}")
+    return criterion
+
+
+def sensor_quantum(robot: Robot, signal: str = "force") -> float:
+    """One step of the sensor that reads ``signal``, in the signal's unit: the noise scale
+    :func:`~handson_lab.measure.oscillation_verdict` judges a tone against.
+
+    - ``"force"``, ``"force_meas"`` (N): one Hall ADC count, 85/4096 N, if the signal chain
+      reads counts (``robot.chain.hall_counts``, as built: original-lab.md, "hall2Force");
+      else the plain robot's step, the paper's 0.05 N (device-facts.md; ``Robot.force_step``);
+    - ``"theta_a"``, ``"theta_a_meas"`` (rad, motor): one encoder count, 2*pi/64;
+    - ``"theta_p"``, ``"theta_h"`` (rad, pulley side): that count over the total ratio N.
+
+    Whether the quantization is switched on does not matter: this is the sensor's figure.
+    """
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
+    if signal in ("force", "force_meas"):
+        return float(HALL_COUNT if getattr(_chain_of(robot), "hall_counts", False)
+                     else robot.force_step)
+    if signal in _ANGLES:
+        return float(robot.encoder_step / (1.0 if _ANGLES[signal] else robot.N))
+    raise ValueError(f"signal must be 'force', 'force_meas' or one of {tuple(_ANGLES)} (a "
+                     f"physical output with a sensor step), got {signal!r}")
+
+
+def oscillation_duration(robot: Robot, *, settle: float = 0.5, **criterion) -> float:
+    """Seconds a trial needs for the oscillation criterion: the loop's enable time (0.2 s as
+    built, ``robot.chain.enable_at``), ``settle`` s for the transient, then the
+    ``windows * window`` seconds :func:`~handson_lab.measure.oscillation_verdict` judges
+    (``criterion`` as its keywords; its defaults otherwise)."""
+    c = {**OSCILLATION_CRITERION, **criterion}
+    chain = _chain_of(robot)
+    enable = float(chain.enable_at) if chain is not None else 0.0
+    return enable + positive(settle, "settle") + positive(c["window"], "window") * c["windows"]
+
+
+def _check_duration(robot: Robot, duration: float, criterion: dict) -> None:
+    if not positive(duration, "duration") >= oscillation_duration(robot, settle=0.1, **criterion):
+        raise ValueError(f"duration ({duration:g} s) is too short for the oscillation criterion; "
+                         f"give at least oscillation_duration(robot) = "
+                         f"{oscillation_duration(robot, **criterion):.3g} s")
+
+
+def oscillation_verdicts(robot: Robot, trace, *, signals: Sequence[str] = ("force",),
+                         **criterion) -> list[OscillationVerdict]:
+    """:func:`~handson_lab.measure.oscillation_verdict` on a trace of ``robot``, one verdict
+    per trial, each signal judged against its sensor's step (:func:`sensor_quantum`).
+
+    With several ``signals`` (e.g. ``("force", "theta_a")``: the flexure's force and the motor's
+    angle) a trial oscillates if one does; its verdict is the first unstable signal's, else the
+    first signal's.
+    """
+    if not tuple(signals):
+        raise ValueError("signals must name at least one physical output")
+    per = [trace_oscillations(trace, sig, quantum=sensor_quantum(robot, sig), **criterion)
+           for sig in signals]
+    return [next((v for v in trial if v.unstable), trial[0]) for trial in zip(*per)]
 
 
 @dataclass
@@ -315,7 +388,7 @@ def gain_search(robot: Robot, make_controller: Callable[[np.ndarray], object], g
                              "(one trial per gain)")
         return _verdicts(robot, tr, criterion, signal, classify_kw)
 
-    _check_criterion(criterion)
+    _criterion(criterion)
     verdicts = run(g)
     limit, last = _limit_of(g, verdicts)
     if refine and math.isfinite(limit) and math.isfinite(last):
