@@ -41,26 +41,19 @@ import numpy as np
 from ..device import DEVICE
 from ..params import ParameterSet
 from .environments import Clamped, Environment, PositionProfile
+from .impedance_laws import _finite, wall_law
+# The other impedance blocks and what they ask for are impedance_laws'; importable from here.
+from .impedance_laws import desired_impedance, mass_spring_frequency, mass_spring_law  # noqa: F401
 from .motor import total_ratio
 from .plant import plant_model
 
-__all__ = ["CascadeGains", "POSITIONS", "wall_law", "mass_spring_law", "cascade_blocks",
-           "cascade_system", "velocity_loop", "force_loop", "force_open_loop",
-           "rendered_impedance", "desired_impedance", "velocity_filter_corner",
-           "mass_spring_frequency", "loop_phases", "force_gain_limit",
-           "wall_stiffness_limit"]
+__all__ = ["CascadeGains", "POSITIONS", "cascade_blocks", "cascade_system", "velocity_loop",
+           "force_loop", "force_open_loop", "rendered_impedance", "velocity_filter_corner",
+           "loop_phases", "force_gain_limit", "wall_stiffness_limit"]
 
 #: The angles the impedance block can act on: the encoder's pulley angle (the original lab) or
 #: the handle's estimate, pulley angle minus the flexure's deflection.
 POSITIONS = ("pulley", "handle")
-
-
-def _finite(x, name: str, *, minimum: float = 0.0, strict: bool = False) -> float:
-    if not (isinstance(x, (int, float, np.integer, np.floating)) and math.isfinite(x)
-            and (x > minimum if strict else x >= minimum)):
-        raise ValueError(f"{name} must be a finite number {'>' if strict else '>='} "
-                         f"{minimum:g}, got {x!r}")
-    return float(x)
 
 
 @dataclass(frozen=True)
@@ -100,62 +93,6 @@ def _pi(kp: float, ki: float, inp: str, out: str, name: str, dt):
         return control.ss([[1.0]], [[dt]], [[ki]], [[kp]], inputs=[inp], outputs=[out],
                           name=name, dt=dt)
     return control.ss([[0.0]], [[1.0]], [[ki]], [[kp]], inputs=[inp], outputs=[out], name=name)
-
-
-def wall_law(stiffness: float, damping: float = 0.0, *, dt: float | None = None):
-    """The impedance block of a (two-sided, linear) virtual wall: ``F_ref = -(K x + B v)``.
-
-    ``stiffness`` K in N per rad of the angle fed back (the original: 50 N/rad of pulley
-    angle), ``damping`` B in N per rad/s of the measured velocity, ``dt`` a sample time (s) for a
-    sampled block. Returns a ``control.StateSpace``, inputs ``x``, ``v``, output ``F_ref`` (N);
-    ``wall_law(0, 0)`` is the backdrivable mode.
-    """
-    import control
-
-    K, B = _finite(stiffness, "stiffness"), _finite(damping, "damping")
-    return control.ss([], [], [], [[-K, -B]], inputs=["x", "v"], outputs=["F_ref"],
-                      name="impedance", dt=dt or 0)
-
-
-def mass_spring_law(mass: float, stiffness: float, damping: float, *,
-                    dt: float | None = None):
-    """The impedance block of Module 5's virtual mass-spring, as the original model writes it.
-
-    A virtual block ``m`` hangs on a spring ``k`` from the fed-back angle ``x`` and rubs on a
-    viscous ``b``: ``m x_b'' = k (x - x_b) - b x_b'``; the force reference is the original's
-    ``F_ref = -(k (x - x_b) - b x_b')`` (original-lab.md, ``mass_spring.slx``), which is
-    ``-m x_b''``: the handle is asked to feel the block's inertial force. (A handle that held
-    the spring itself would feel ``-k (x - x_b)``; the two differ by ``b x_b'``.) Sampled
-    (``dt``), the block is integrated by forward Euler, Simulink's discrete default and what
-    :class:`handson_lab.controllers.MassSpring` runs.
-
-    ``mass`` m in N per rad/s^2, ``stiffness`` k in N/rad, ``damping`` b in N per rad/s (the
-    original model's units: N and rad of pulley angle); ``dt`` a sample time (s). Returns a
-    ``control.StateSpace``: inputs ``x``, ``v`` (unused), output ``F_ref`` (N), states ``x_b``,
-    ``v_b``.
-    """
-    import control
-
-    m = _finite(mass, "mass", strict=True)
-    k = _finite(stiffness, "stiffness", strict=True)
-    b = _finite(damping, "damping")
-    A = np.array([[0.0, 1.0], [-k / m, -b / m]])
-    B = np.array([[0.0, 0.0], [k / m, 0.0]])
-    C = np.array([[k, b]])                  # F_ref = -k x + k x_b + b v_b
-    D = np.array([[-k, 0.0]])
-    if dt:
-        A, B = np.eye(2) + dt * A, dt * B
-    return control.ss(A, B, C, D, inputs=["x", "v"], outputs=["F_ref"], states=["x_b", "v_b"],
-                      name="impedance", dt=dt or 0)
-
-
-def mass_spring_frequency(mass: float, stiffness: float, damping: float) -> tuple[float, float]:
-    """Natural frequency (rad/s) and damping ratio of the virtual block on its spring, the
-    handle held still: ``wn = sqrt(k/m)``, ``zeta = b / (2 sqrt(k m))``."""
-    m = _finite(mass, "mass", strict=True)
-    k = _finite(stiffness, "stiffness", strict=True)
-    b = _finite(damping, "damping")
-    return math.sqrt(k / m), b / (2.0 * math.sqrt(k * m))
 
 
 def velocity_filter_corner(p: ParameterSet = DEVICE) -> float:
@@ -446,34 +383,6 @@ def rendered_impedance(p: ParameterSet = DEVICE, gains: CascadeGains | None = No
     if handle_inertia:
         Z = Z + control.tf([p.Jh, 0.0], [1.0], G.dt)
     return control.minreal(Z, tol=1e-9, verbose=False) if not G.isdtime(strict=True) else Z
-
-
-def desired_impedance(law, lever: float = DEVICE.Lh):
-    """What the impedance block asks the hand to feel, as torque per speed (N*m*s/rad).
-
-    With ``x`` the handle's angle and ``v = s x`` its speed, ``F_ref = Dx(s) x + Dv(s) v`` asks
-    for ``tau_h = -lever*F_ref``: ``Z_d(s) = -lever*(Dx(s)/s + Dv(s))``. For a wall,
-    ``lever*(K/s + B)``: a spring K*lever (N*m/rad) and a damper B*lever.
-    """
-    import control
-
-    if not isinstance(law, control.StateSpace) or law.isdtime(strict=True):
-        raise ValueError("law must be a continuous impedance block (wall_law, mass_spring_law)")
-    lever = _finite(lever, "lever", strict=True)
-
-    def part(name):
-        G = control.tf(control.ss2tf(law[0, law.input_labels.index(name)]))
-        return np.atleast_1d(G.num_array[0, 0]), np.atleast_1d(G.den_array[0, 0])
-
-    nx, dx = part("x")
-    nv, dv = part("v")
-    # Dx/s: a numerator zero at s = 0 (a law that asks for no static force) cancels the 1/s
-    if nx.size > 1 and abs(nx[-1]) <= 1e-12 * np.max(np.abs(nx)):
-        Zx = control.tf(-lever * nx[:-1], dx)
-    else:
-        Zx = control.tf(-lever * nx, np.append(dx, 0.0))
-    Z = Zx + control.tf(-lever * nv, dv)
-    return control.minreal(Z, tol=1e-9, verbose=False)
 
 
 def _closed_loop_matrix(G, F: np.ndarray) -> np.ndarray:
