@@ -10,8 +10,9 @@
   (:class:`SlewBound`);
 - :func:`remedy_grid`: the large amplitude run again with each of the three remedies the paper
   names, a stiffer sensor, less drive damping and a faster velocity loop (:class:`RemedyGrid`);
-- :func:`module1_bandwidths`: what Lab 1 compares with, Module 1's closed-loop position
-  bandwidth (Lab 3 of notebook 01, run the same way) and the velocity loop's;
+- :func:`~handson_lab.experiments.sweep.module1_bandwidths` (a sine sweep, in ``sweep``): what
+  Lab 1 compares with, Module 1's closed-loop position bandwidth (Lab 3 of notebook 01, run the
+  same way) and the velocity loop's;
 - :func:`sweep_difference`: how far two sweeps' gains and phases lie apart (a real robot's log
   and the virtual robot's run).
 
@@ -30,11 +31,14 @@ from .._args import finite_array, positive
 from ..measure.sweep import LAB_FREQUENCIES, Bandwidth, SweepResult
 from ..models.motor import no_load_speed
 from ..robot.virtual import Robot
+# Module 1's bandwidths are sine sweeps of the original lab's protocols, defined in .sweep;
+# importable from here as before.
+from .sweep import (ORIGINAL_VELOCITY_AMPLITUDE, Module1Bandwidths,  # noqa: F401
+                    module1_bandwidths, velocity_bode_test)
 
-__all__ = ["ORIGINAL_VELOCITY_AMPLITUDE", "velocity_bode_test", "MODULE6_AMPLITUDES",
-           "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
-           "SlewBound", "slew_bound", "RemedyGrid", "remedy_grid", "Module1Bandwidths",
-           "module1_bandwidths", "SweepDifference", "sweep_difference"]
+__all__ = ["MODULE6_AMPLITUDES", "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
+           "SlewBound", "slew_bound", "RemedyGrid", "remedy_grid", "SweepDifference",
+           "sweep_difference"]
 
 #: The original Module 6's amplitudes (N): ``RefAmpvec = [1 2 4]`` in ``module6/LAUNCH.m``
 #: (original-lab.md, "Module 6 protocol"), read as the handout's small, medium and large force.
@@ -425,116 +429,6 @@ def remedy_grid(amplitude: float = MODULE6_AMPLITUDES["large"], *, robot: Robot 
             "damping": (float(robot.params.bm), "N*m*s/rad"),
             "velocity_gain": (float(kv0), kv_unit)}
     return RemedyGrid(amplitude, centre, sweeps, base)
-
-
-# ---------------------------------------------------------------------------------------------
-# Module 1's bandwidths, which Lab 1 compares with
-# ---------------------------------------------------------------------------------------------
-
-@dataclass
-class Module1Bandwidths:
-    """Module 1's closed-loop bandwidths on the virtual robot.
-
-    Attributes
-    ----------
-    position : SweepResult
-        Lab 3 of Module 1: the tuned PD position loop's sweep (motor angle).
-    velocity : SweepResult or None
-        The original velocity Bode test (gear-output velocity), if run.
-    Kp, Kd : float
-        The tuned PD gains (V/rad, V*s/rad), as Module 1's Lab 1 finds them.
-    """
-
-    position: SweepResult
-    velocity: SweepResult | None
-    Kp: float
-    Kd: float
-
-    @property
-    def position_hz(self) -> float:
-        return self.position.bandwidth().hz
-
-    @property
-    def velocity_hz(self) -> float:
-        return math.nan if self.velocity is None else self.velocity.bandwidth().hz
-
-    def plot(self, **kwargs):
-        """Both loops' gains on one axes (dB, the -3 dB level and each bandwidth marked):
-        :func:`handson_lab.plots.gain_plot`, which takes ``kwargs``."""
-        from ..plots import gain_plot
-
-        sweeps = [self.position] + ([self.velocity] if self.velocity is not None else [])
-        labels = ["Module 1 position loop (tuned PD), θa", "Module 1 velocity loop (PI 8/40)"]
-        kwargs.setdefault("reference", 1.0)
-        kwargs.setdefault("gain_label", "|y / y_ref|")
-        return gain_plot([np.asarray(s.frequencies) for s in sweeps], [s.gains for s in sweeps],
-                         labels[:len(sweeps)], **kwargs)
-
-
-def module1_bandwidths(*, robot: Robot | None = None, gains: tuple[float, float] | None = None,
-                       velocity: bool = True, seed: int | None = 0) -> Module1Bandwidths:
-    """Module 1's position bandwidth as notebook 01 measures it, and its velocity bandwidth.
-
-    On ``robot`` (default: identified on the real logs, ``Robot(IDENTIFIED_DEVICE, Free())``):
-    Lab 1's tuning, unless ``gains = (Kp, Kd)`` (V/rad, V*s/rad) are given (the grid
-    ``LAB_PD_KP_GRID`` x ``LAB_PD_KD_GRID`` of :mod:`~handson_lab.experiments.step` judged by
-    its ``LAB_PD_VERDICT``, then :meth:`~handson_lab.experiments.StepResult.fastest_settling`
-    with one encoder count of overshoot); Lab 3's sweep of that PD (A = pi rad of the motor,
-    the original 0.5-12 Hz then 13-40 Hz, the encoder angle fitted); and, with ``velocity``,
-    the original velocity Bode test as built (``preset("module1_velocity")``: PI 8/40 on the
-    gear-output velocity, A = 15 rad/s, 0.5-20 Hz, the motor detached, as
-    :func:`handson_lab.calibration.predict_specs` runs it). ``seed``: the sensor noise's.
-
-    Raises
-    ------
-    ValueError
-        If ``gains`` is not two positive numbers, or no pair of the grid passes the tuning.
-    """
-    from ..controllers import PD
-    from ..device import IDENTIFIED_DEVICE
-    from ..measure.sweep import LAB_FREQUENCIES as F12
-    from ..models.environments import Free
-    from .step import (LAB_PD_DURATION, LAB_PD_KD_GRID, LAB_PD_KP_GRID, LAB_PD_STEP,
-                       LAB_PD_VERDICT, step_test)
-    from .sweep import sine_sweep
-
-    robot = Robot(IDENTIFIED_DEVICE, Free()) if robot is None else robot
-    if not isinstance(robot, Robot):
-        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
-    if gains is None:
-        KP, KD = (g.ravel() for g in np.meshgrid(LAB_PD_KP_GRID, LAB_PD_KD_GRID, indexing="ij"))
-        grid = step_test(robot, PD(KP, KD), LAB_PD_STEP, duration=LAB_PD_DURATION, seed=seed,
-                         **LAB_PD_VERDICT)
-        best = grid.fastest_settling(robot.encoder_step)
-        kp, kd = float(KP[best]), float(KD[best])
-    elif np.shape(gains) != (2,):
-        raise ValueError(f"gains must be (Kp, Kd), got {gains!r}")
-    else:
-        kp, kd = (positive(float(g), n) for g, n in zip(finite_array(gains, "gains"), ("Kp", "Kd")))
-    freqs = list(F12) + list(np.arange(13.0, 41.0))
-    position = sine_sweep(robot, PD(kp, kd), math.pi, 0.0, frequencies=freqs,
-                          signal="theta_a_meas", seed=seed)
-    vel = velocity_bode_test(robot, seed) if velocity else None
-    return Module1Bandwidths(position, vel, kp, kd)
-
-
-#: rad/s at the gear output: the original velocity Bode test's amplitude (the ``Amplitude``
-#: block of ``module1/Bode Test/velocity_sin.slx``; original-lab.md).
-ORIGINAL_VELOCITY_AMPLITUDE = 15.0
-
-
-def velocity_bode_test(robot: Robot, seed: int | None = 0):
-    """The original Module 1 velocity Bode test on ``robot`` with its motor detached:
-    ``preset("module1_velocity")`` (its signal chain put on the robot), A = 15 rad/s, bias 0,
-    0.5 to 20 Hz."""
-    from ..models.environments import Detached
-    from ..presets import preset
-    from .sweep import sine_sweep
-
-    p = preset("module1_velocity")
-    return sine_sweep(p.robot(robot.replace(environment=Detached())), p.controller,
-                      ORIGINAL_VELOCITY_AMPLITUDE, frequencies=tuple(0.5 * k for k in range(1, 41)),
-                      signal="velocity_meas", seed=seed)
 
 
 # ---------------------------------------------------------------------------------------------

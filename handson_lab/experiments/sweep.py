@@ -11,6 +11,10 @@ which in MATLAB is the *natural* logarithm, so their "dB" axis is 2.3 times too 
 (:func:`~handson_lab.measure.measured_bandwidth` uses ``20*log10``; ``scale="matlab_ln"``
 reproduces their axis); and the fit has no offset term (see :mod:`handson_lab.measure.sine`).
 
+The original lab's sweeps by name: Module 6's force sweep (:func:`force_bandwidth_sweep`),
+Module 1's velocity Bode test (:func:`velocity_bode_test`), and Module 1's two bandwidths, which
+Module 6 compares with (:func:`module1_bandwidths`).
+
 >>> from handson_lab.controllers import lab_force_cascade
 >>> from handson_lab.robot import Robot
 >>> sweep = sine_sweep(Robot(), lab_force_cascade(), 1.0, -1.5, frequencies=(1.0, 4.0))
@@ -21,6 +25,7 @@ reproduces their axis); and the fit has no offset term (see :mod:`handson_lab.me
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -31,7 +36,9 @@ from ..robot.chain import TELEMETRY_PERIOD, telemetry
 from ..robot.engine import simulate
 from ..robot.virtual import Robot
 
-__all__ = ["sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATION_TIME"]
+__all__ = ["sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATION_TIME",
+           "ORIGINAL_VELOCITY_AMPLITUDE", "velocity_bode_test", "Module1Bandwidths",
+           "module1_bandwidths"]
 
 
 def sweep_reference(t_local: np.ndarray, frequencies: np.ndarray, amplitude: float,
@@ -245,3 +252,109 @@ def force_bandwidth_sweep(amplitude: float, *, robot: Robot | None = None,
         samples_per_trial=spt, signal="force_meas",
         source=f"virtual robot, {p6.title}", diverged_at=np.asarray(diverged_at, dtype=float),
         saturated_fraction=np.asarray(sat, dtype=float))
+
+
+# -- Module 1's bandwidths, which Module 6's Lab 1 compares with ------------------------------
+
+@dataclass
+class Module1Bandwidths:
+    """Module 1's closed-loop bandwidths on the virtual robot.
+
+    Attributes
+    ----------
+    position : SweepResult
+        Lab 3 of Module 1: the tuned PD position loop's sweep (motor angle).
+    velocity : SweepResult or None
+        The original velocity Bode test (gear-output velocity), if run.
+    Kp, Kd : float
+        The tuned PD gains (V/rad, V*s/rad), as Module 1's Lab 1 finds them.
+    """
+
+    position: SweepResult
+    velocity: SweepResult | None
+    Kp: float
+    Kd: float
+
+    @property
+    def position_hz(self) -> float:
+        return self.position.bandwidth().hz
+
+    @property
+    def velocity_hz(self) -> float:
+        return math.nan if self.velocity is None else self.velocity.bandwidth().hz
+
+    def plot(self, **kwargs):
+        """Both loops' gains on one axes (dB, the -3 dB level and each bandwidth marked):
+        :func:`handson_lab.plots.gain_plot`, which takes ``kwargs``."""
+        from ..plots import gain_plot
+
+        sweeps = [self.position] + ([self.velocity] if self.velocity is not None else [])
+        labels = ["Module 1 position loop (tuned PD), θa", "Module 1 velocity loop (PI 8/40)"]
+        kwargs.setdefault("reference", 1.0)
+        kwargs.setdefault("gain_label", "|y / y_ref|")
+        return gain_plot([np.asarray(s.frequencies) for s in sweeps], [s.gains for s in sweeps],
+                         labels[:len(sweeps)], **kwargs)
+
+
+def module1_bandwidths(*, robot: Robot | None = None, gains: tuple[float, float] | None = None,
+                       velocity: bool = True, seed: int | None = 0) -> Module1Bandwidths:
+    """Module 1's position bandwidth as notebook 01 measures it, and its velocity bandwidth.
+
+    On ``robot`` (default: identified on the real logs, ``Robot(IDENTIFIED_DEVICE, Free())``):
+    Lab 1's tuning, unless ``gains = (Kp, Kd)`` (V/rad, V*s/rad) are given (the grid
+    ``LAB_PD_KP_GRID`` x ``LAB_PD_KD_GRID`` of :mod:`~handson_lab.experiments.step` judged by
+    its ``LAB_PD_VERDICT``, then :meth:`~handson_lab.experiments.StepResult.fastest_settling`
+    with one encoder count of overshoot); Lab 3's sweep of that PD (A = pi rad of the motor,
+    the original 0.5-12 Hz then 13-40 Hz, the encoder angle fitted); and, with ``velocity``,
+    the original velocity Bode test as built (``preset("module1_velocity")``: PI 8/40 on the
+    gear-output velocity, A = 15 rad/s, 0.5-20 Hz, the motor detached, as
+    :func:`handson_lab.calibration.predict_specs` runs it). ``seed``: the sensor noise's.
+
+    Raises
+    ------
+    ValueError
+        If ``gains`` is not two positive numbers, or no pair of the grid passes the tuning.
+    """
+    from ..controllers import PD
+    from ..device import IDENTIFIED_DEVICE
+    from ..measure.sweep import LAB_FREQUENCIES as F12
+    from ..models.environments import Free
+    from .step import (LAB_PD_DURATION, LAB_PD_KD_GRID, LAB_PD_KP_GRID, LAB_PD_STEP,
+                       LAB_PD_VERDICT, step_test)
+
+    robot = Robot(IDENTIFIED_DEVICE, Free()) if robot is None else robot
+    if not isinstance(robot, Robot):
+        raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
+    if gains is None:
+        KP, KD = (g.ravel() for g in np.meshgrid(LAB_PD_KP_GRID, LAB_PD_KD_GRID, indexing="ij"))
+        grid = step_test(robot, PD(KP, KD), LAB_PD_STEP, duration=LAB_PD_DURATION, seed=seed,
+                         **LAB_PD_VERDICT)
+        best = grid.fastest_settling(robot.encoder_step)
+        kp, kd = float(KP[best]), float(KD[best])
+    elif np.shape(gains) != (2,):
+        raise ValueError(f"gains must be (Kp, Kd), got {gains!r}")
+    else:
+        kp, kd = (positive(float(g), n) for g, n in zip(finite_array(gains, "gains"), ("Kp", "Kd")))
+    freqs = list(F12) + list(np.arange(13.0, 41.0))
+    position = sine_sweep(robot, PD(kp, kd), math.pi, 0.0, frequencies=freqs,
+                          signal="theta_a_meas", seed=seed)
+    vel = velocity_bode_test(robot, seed) if velocity else None
+    return Module1Bandwidths(position, vel, kp, kd)
+
+
+#: rad/s at the gear output: the original velocity Bode test's amplitude (the ``Amplitude``
+#: block of ``module1/Bode Test/velocity_sin.slx``; original-lab.md).
+ORIGINAL_VELOCITY_AMPLITUDE = 15.0
+
+
+def velocity_bode_test(robot: Robot, seed: int | None = 0):
+    """The original Module 1 velocity Bode test on ``robot`` with its motor detached:
+    ``preset("module1_velocity")`` (its signal chain put on the robot), A = 15 rad/s, bias 0,
+    0.5 to 20 Hz."""
+    from ..models.environments import Detached
+    from ..presets import preset
+
+    p = preset("module1_velocity")
+    return sine_sweep(p.robot(robot.replace(environment=Detached())), p.controller,
+                      ORIGINAL_VELOCITY_AMPLITUDE, frequencies=tuple(0.5 * k for k in range(1, 41)),
+                      signal="velocity_meas", seed=seed)
