@@ -14,7 +14,16 @@ What it prints:
    quantization and noise cannot be expressed there and are left out of both runs compared),
    integrated with a stiff solver on a subset of the trials; its time is extrapolated to 24
    trials (the output says so);
-3. the speed ratio and how closely the two sets of gains agree on the trials both ran.
+3. the speed ratio and how closely the two sets of gains agree on the trials both ran;
+4. the original Module 6 protocol (``force_bandwidth_sweep``: force P into velocity P, the
+   signal chain as built) on the identified robot, best of three, against the same continuous
+   reduced loop as in 2 (the chain's counts, hold, dead zone and capture unit left out: NOT the
+   same loop, so its ratios are labelled as such);
+5. the like-for-like comparison of issue 9's bar: the same full-chain loop as a discrete-time
+   python-control ``nlsys`` (dt = 0.1 ms) stepped per sample by ``input_output_response``
+   (``benchmarks/control_chain.py``: every chain element and every non-ideality the preset robot
+   has on, the same sensor-noise draws), on a subset of the trials, its time EXTRAPOLATED to 24
+   trials; the ratio, and the gain agreement per trial in dB.
 """
 
 from __future__ import annotations
@@ -38,6 +47,9 @@ from handson_lab.measure import LAB_FREQUENCIES, bode_gains  # noqa: E402
 from handson_lab.robot import Clamped, Nonidealities, Robot  # noqa: E402
 from handson_lab.experiments import force_bandwidth_sweep  # noqa: E402
 from handson_lab.presets import preset  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import control_chain  # noqa: E402
 
 AMPLITUDE, BIAS = 1.0, -1.5
 RTOL = 1e-4
@@ -219,10 +231,11 @@ def main(argv=None):
     r6 = preset("module6").robot()
     g6, t6 = run_control(r6, freqs[pick], args.method, build=continuous_module6_loop)
     t6_24 = float(t6.mean()) * len(freqs)
-    print(f"python-control, the same loop without the chain's nonlinear steps, {pick.size} of "
-          f"24 trials: {t6.mean():.2f} s per trial -> EXTRAPOLATED to 24 trials: {t6_24:.1f} s")
-    print(f"speed ratio (python-control extrapolated / handson_lab with the full chain): "
-          f"{t6_24 / best6:.0f}x  (goal >= 50x)")
+    print(f"python-control, CONTINUOUS-TIME REDUCED loop (the Module 6 gains without the chain's "
+          f"counts, hold, dead zone, capture unit; LSODA), {pick.size} of 24 trials: "
+          f"{t6.mean():.2f} s per trial -> EXTRAPOLATED to 24 trials: {t6_24:.1f} s")
+    print(f"speed ratio (continuous reduced loop extrapolated / handson_lab with the full chain; "
+          f"not the same loop): {t6_24 / best6:.0f}x")
     # like for like: the virtual robot on what python-control expresses (the Module 6 loop, the
     # force filter on the force, no counts, hold, dead zone, capture unit, noise)
     like = r6.replace(chain=r6.chain.replace(hall_counts=False, auto_zero=0.0, hold=0.0,
@@ -235,7 +248,42 @@ def main(argv=None):
         sine_sweep(like, preset("module6").controller, AMPLITUDE, BIAS, frequencies=freqs)
         best_like = min(best_like, time.perf_counter() - t0)
     print(f"handson_lab on that same reduced loop (force filter in the loop, no chain steps): "
-          f"{best_like:.3f} s; like-for-like ratio {t6_24 / best_like:.0f}x  (goal >= 50x)")
+          f"{best_like:.3f} s; reduced-loop like-for-like ratio {t6_24 / best_like:.0f}x")
+
+    # issue 9's bar, like for like: the same full-chain loop, per sample, in python-control
+    _discrete_full_chain(r6, freqs, pick, sw6, best6)
+
+
+def _discrete_full_chain(robot: Robot, freqs, pick, sweep, best: float):
+    """Block 5: ``force_bandwidth_sweep`` (``sweep``, best time ``best``) against the discrete
+    python-control loop of ``control_chain`` on the trials ``pick``."""
+    K = control_chain.module6_reference(robot, freqs[0], AMPLITUDE).size
+    noise = control_chain.engine_noise(robot, K, len(freqs), seed=0)   # the sweep's draws
+    loop = control_chain.discrete_module6_loop(robot)
+    times, gains = [], []
+    for i in pick:
+        t0 = time.perf_counter()
+        trial = control_chain.run_module6_trial(robot, freqs[i], AMPLITUDE, noise=noise[:, i],
+                                                sys=loop)
+        times.append(time.perf_counter() - t0)
+        gains.append(control_chain.fitted_gain(trial, freqs[i], AMPLITUDE))
+    per_trial = float(np.mean(times))
+    t_24 = per_trial * len(freqs)
+    print(f"\npython-control, the SAME loop (discrete-time nlsys, dt = {robot.sample_time:g} s, "
+          f"per-sample update: Hall counts, auto-zero, force filter, 1 kHz hold, dead zone, "
+          f"capture unit, enable, saturation, delay, both quantizations, friction, the sweep's "
+          f"noise draws), input_output_response on {len(pick)} of 24 trials "
+          f"({', '.join(f'{f:g}' for f in freqs[pick])} Hz, {K:,} samples each): "
+          f"{sum(times):.1f} s, {per_trial:.2f} s per trial -> EXTRAPOLATED to 24 trials: "
+          f"{t_24:.1f} s")
+    print(f"handson_lab force_bandwidth_sweep, the same 24 trials: {best:.3f} s (best of 3)")
+    print(f"speed ratio, same loop (python-control extrapolated / handson_lab): "
+          f"{t_24 / best:.0f}x  (goal >= 50x)")
+    d_db = 20 * np.log10(sweep.gains[pick] / np.array(gains))
+    for f, a, b, d in zip(freqs[pick], sweep.gains[pick], gains, d_db):
+        print(f"  {f:5.1f} Hz  gain handson_lab {a:.6f}  python-control {b:.6f}  "
+              f"difference {d:+.2e} dB")
+    print(f"largest gain difference, same loop: {np.max(np.abs(d_db)):.2e} dB")
 
 
 if __name__ == "__main__":

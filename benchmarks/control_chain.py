@@ -18,9 +18,12 @@ One sample ``k`` (time ``k*ts``), in the order the firmware runs it:
    that time, on the mean so far);
 3. 1 kHz hold: every 10th sample the reference and the dead-zoned (+-2 counts, Simulink's Dead
    Zone) output of the force filter are sampled; the loop sees them held in between;
-4. capture unit: when the count changes, the edge's time is interpolated between samples ``k-1``
-   and ``k`` (the continuous angle crosses the count boundary linearly); the pulley velocity is
-   the count change over the time since the previous edge, held until the next edge;
+4. capture unit: when the count changes, the time of the last edge crossed is interpolated
+   between samples ``k-1`` and ``k`` (the continuous angle crosses the count boundary
+   linearly); the pulley velocity is the count change over the time since the previous edge,
+   held until the next edge (if two counts pass in one sample, 4 N sweeps near full speed: the
+   average over both; the engine agrees going up, and going down times the *first* edge, a
+   difference the 1 N comparison never meets);
 5. controller: force P 6.5 (rad/s)/N on the held force into velocity P 1.2 V/(rad/s) on the
    pulley velocity (``preset("module6")``); zero before 0.2 s (the enable step);
 6. amplifier: the command clipped to +-v_max; with the computation delay, applied from ``k+1``;
@@ -163,7 +166,8 @@ def discrete_module6_loop(robot, force_kp: float | None = None,
         if not quant_e:
             nxt[CAP] = step                  # no counts, no edges: the plain difference
         elif step != 0.0:
-            boundary = max(counts, s[C_PREV])
+            # the last count boundary crossed: ``counts`` going up, ``counts + 1`` going down
+            boundary = counts if step > 0 else counts + 1.0
             t_edge = (k - 1) + (boundary - s[A_PREV]) / (angle - s[A_PREV])
             nxt[CAP] = step / (t_edge - s[EDGE])   # counts per sample; 0 for the first edge
             nxt[EDGE] = t_edge
