@@ -33,7 +33,7 @@ import math
 from .params import TABLE1, TABLE2, Parameter, ParameterSet
 
 __all__ = ["DEVICE", "PAPER_DEVICE", "IDENTIFIED_DEVICE", "IDENTIFIED", "EXTRA_SYMBOLS",
-           "LEAF_THICKNESS_TOLERANCE"]
+           "LEAF_THICKNESS_TOLERANCE", "HUMAN_ARM"]
 
 _FACTS = "device-facts.md"
 _LAB = "original lab files (github.com/HMILab/HandsOnSEA)"
@@ -250,3 +250,27 @@ LEAF_THICKNESS_TOLERANCE = Parameter(
             "the same strip, so they share one thickness. Width, length and Young's modulus "
             "keep their nominal values: the thickness enters the stiffness cubed, the width "
             "and the length only linearly")
+
+
+# -- a human arm holding the handle ------------------------------------------------------------
+_ARM_SRC = ("F. E. van Beek, W. M. Bergmann Tiest, W. Mugge, A. M. L. Kappers, \"Haptic "
+            "perception of force magnitude and its relation to postural arm dynamics in 3D\", "
+            "Scientific Reports 5, 18004 (2015), doi:10.1038/srep18004, Fig. 3: a "
+            "mass-damper-spring model fitted to the postural arm dynamics of one trial of one "
+            "participant, measured at the hand with stochastic position perturbations from a "
+            "haptic device")
+_ARM_READING = ("one trial of one participant, not a population's mean: the course pack takes "
+                "it as one plausible arm (Module 4's hand on the handle), along the handle's "
+                "path at the lever Lh (models.hand_parameters turns it into the pivot's "
+                "inertia, stiffness and damping)")
+
+#: A human arm at the hand, along one direction, as a mass-damper-spring: Module 4's hand on
+#: the handle (:class:`~handson_lab.models.Hand`; ``M``, ``B``, ``K`` as the source names them).
+HUMAN_ARM: ParameterSet = ParameterSet("a human arm at the hand (van Beek et al. 2015)", (
+    Parameter("M", "effective mass of the arm at the hand", 0.554, "kg", 0.554, "kg",
+              source=_ARM_SRC, reading=_ARM_READING),
+    Parameter("B", "damping of the arm at the hand", 6.45, "N*s/m", 6.45, "N*s/m",
+              source=_ARM_SRC, reading=_ARM_READING),
+    Parameter("K", "stiffness of the arm at the hand", 135.0, "N/m", 135.0, "N/m",
+              source=_ARM_SRC, reading=_ARM_READING),
+))

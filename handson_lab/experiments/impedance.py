@@ -33,6 +33,7 @@ import numpy as np
 
 from .._args import finite_array, positive
 from ..controllers import PI
+from ..device import HUMAN_ARM
 from ..measure.impedance import (ImpedanceMeasurement, impedance_windows,
                                  reading_impedance_windows, ripple_ratio_at)
 from ..models.environments import Hand
@@ -44,16 +45,12 @@ __all__ = ["ARM", "ARM_SOURCE", "HandMotion", "hand_motion", "unpowered", "readi
            "ImpedanceRun", "impedance_run", "commanded_torque", "RippleSweep", "ripple_sweep",
            "PulseRun", "pulse_run"]
 
-#: A human arm at the hand, along one direction: mass (kg), damping (N*s/m), stiffness (N/m).
-ARM = {"mass": 0.554, "damping": 6.45, "stiffness": 135.0}
+#: A human arm at the hand, along one direction, as :class:`~handson_lab.models.Hand` takes it:
+#: mass (kg), damping (N*s/m), stiffness (N/m) of :data:`~handson_lab.device.HUMAN_ARM`.
+ARM = {"mass": HUMAN_ARM.M, "damping": HUMAN_ARM.B, "stiffness": HUMAN_ARM.K}
 
-#: Where :data:`ARM` comes from.
-ARM_SOURCE = ("F. E. van Beek, W. M. Bergmann Tiest, W. Mugge, A. M. L. Kappers, \"Haptic "
-              "perception of force magnitude and its relation to postural arm dynamics in "
-              "3D\", Scientific Reports 5, 18004 (2015), doi:10.1038/srep18004, Fig. 3: a "
-              "mass-damper-spring model fitted to the postural arm dynamics of one trial of "
-              "one participant, measured at the hand with stochastic position perturbations "
-              "from a haptic device (M = 0.554 kg, B = 6.45 N*s/m, K = 135 N/m)")
+#: Where :data:`ARM` comes from (:data:`~handson_lab.device.HUMAN_ARM`'s source).
+ARM_SOURCE = HUMAN_ARM["M"].source
 
 
 # ---------------------------------------------------------------------------------------------
