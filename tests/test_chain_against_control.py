@@ -95,3 +95,18 @@ def test_loop_rejects_a_chain_it_does_not_implement(runs):
     robot = runs["robot"]
     with pytest.raises(ValueError, match="chain"):
         cc.discrete_module6_loop(robot.replace(chain=robot.chain.replace(velocity="filtered")))
+
+
+@pytest.mark.xfail(strict=True, reason="engine.py's capture unit times the first edge, not the "
+                   "last, when two counts pass in one sample going down (np.maximum(counts, "
+                   "prev)): two counts over one count's period; control_chain times the last "
+                   "edge crossed going either way. Remove this mark once the engine does too.")
+def test_two_counts_in_one_sample_at_4_n(runs):
+    """At 4 N the rotor passes two encoder counts in one sample (near full speed) soon after
+    the enable; both sides then must time the capture unit's edge the same way."""
+    robot, p6, amplitude = runs["robot"], preset("module6"), 4.0
+    ref = cc.module6_reference(robot, 6.0, amplitude, trial_time=0.3)
+    noise = cc.engine_noise(robot, ref.size, 1, seed=0)
+    engine = simulate(robot, p6.controller, ref, log_every=1, seed=0).force_meas[0]
+    ours = cc.run_module6_trial(robot, 6.0, amplitude, trial_time=0.3, noise=noise[:, 0])
+    assert np.max(np.abs(ours.force - engine)) < TOL_N
