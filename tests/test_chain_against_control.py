@@ -97,10 +97,6 @@ def test_loop_rejects_a_chain_it_does_not_implement(runs):
         cc.discrete_module6_loop(robot.replace(chain=robot.chain.replace(velocity="filtered")))
 
 
-@pytest.mark.xfail(strict=True, reason="engine.py's capture unit times the first edge, not the "
-                   "last, when two counts pass in one sample going down (np.maximum(counts, "
-                   "prev)): two counts over one count's period; control_chain times the last "
-                   "edge crossed going either way. Remove this mark once the engine does too.")
 def test_two_counts_in_one_sample_at_4_n(runs):
     """At 4 N the rotor passes two encoder counts in one sample (near full speed) soon after
     the enable; both sides then must time the capture unit's edge the same way."""

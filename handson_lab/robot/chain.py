@@ -17,8 +17,10 @@ field               as built (original-lab.md)
 ``dead_zone``       +-2 counts after the hold (+-3 in Module 2, +-2.5 in the mass-spring model),
                     Simulink's Dead Zone: zero inside, shifted by the threshold outside
 ``velocity``        "capture": pulley velocity from the encoder's capture unit (one count over the
-                    period between edges, timed by a 90 MHz/32 clock); "filtered": the filtered
-                    differenced encoder of Modules 1 to 3
+                    period between edges, timed by a 90 MHz/32 clock; the virtual unit times each
+                    edge exactly, by interpolation between samples, and leaves out the clock's
+                    0.36 us steps, about 0.5 % of the shortest period at full speed);
+                    "filtered": the filtered differenced encoder of Modules 1 to 3
 ``enable_at``       the loop's output multiplied by a step at 0.2 s
 =================== ============================================================================
 

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chain import CAPTURE_CLOCK, HALL_COUNT, dead_zone
+from .chain import HALL_COUNT, dead_zone
 from .signals import FLEXURE_READINGS, MEASUREMENTS, Measurements, Trace, flexure_scale
 from .virtual import Robot
 
@@ -71,10 +71,11 @@ class _Layout:
     ``v = [state | inputs of this sample]``. The state (``n_state`` rows, what ``M`` updates) is
     the plant's state, the encoder count of the previous sample, the velocity estimate, the
     controller's states, the voltage applied at the previous sample (with the computation
-    delay), the flexure's deflection and the force filter's output; the inputs of a sample are
-    computed from the state before the update: the encoder count, the deflection reading in
-    sensor steps (auto-zeroed), the command, the applied (saturated) voltage, the friction's
-    sign, the reference and the environment's inputs. The signal chain's rows (the filtered
+    delay), the flexure's deflection, the deflection reading in sensor steps (noise included,
+    rounded and auto-zeroed in place) and the friction's sign (clipped in place); the inputs of
+    a sample are computed from the state before the update (the encoder count, the command, the
+    applied, saturated, voltage) or copied in from precomputed arrays (the reference, the next
+    sample's sensor noise, the disturbance, the environment's inputs). The signal chain's rows (the filtered
     and held reading, the capture unit's velocity) are state rows that the matrix carries
     over and the per-sample steps overwrite when the chain says so.
     """
@@ -94,15 +95,27 @@ class _Layout:
         k += 1 if self.delay else 0
         self.deflection = k
         # the signal chain as built: the force filter's output and the held reading (Hall
-        # counts), the capture unit's velocity, the time of its last edge and the encoder
-        # angle at the previous sample (both in samples and counts)
-        (self.hall_filter, self.reading, self.capture, self.last_edge,
-         self.counts_angle_prev) = range(k + 1, k + 6)
-        k += 6
+        # counts), the capture unit's velocity, the time of its last edge (in samples after the
+        # previous sample: <= 0), the encoder angle in counts at the previous sample and at this
+        # one, its change, and a 1
+        (self.hall_filter, self.reading, self.capture, self.edge_time, self.counts_angle_prev,
+         self.counts_angle, self.counts_angle_step, self.one) = range(k + 1, k + 9)
+        k += 9
+        # rows the matrix computes as linear functions (the deflection in sensor steps, the
+        # rotor speed over the creep band) that the per-sample steps then finish in place
+        # (rounding, auto-zero; the friction's clip): fewer numpy calls per sample
+        self.deflection_steps, self.friction_sign = k, k + 1
+        k += 2
         self.n_state = k
-        (self.counts, self.deflection_steps, self.command, self.applied, self.friction_sign,
-         self.reference) = range(k, k + 6)
-        k += 6
+        # the applied voltage sits next to the friction's sign: one clip does both
+        self.applied, self.counts, self.command = range(k, k + 3)
+        self.clipped = slice(self.friction_sign, self.applied + 1)
+        k += 3
+        # the sample's inputs, copied in at once: the reference, the sensor's noise at the next
+        # sample (the matrix adds it to the next reading), the disturbance, the environment's
+        self.inputs = slice(k, k + 3 + self.n_env)
+        self.reference, self.noise_next, self.disturbance = range(k, k + 3)
+        k += 3
         self.environment = slice(k, k + self.n_env)
         self.n_work = k + self.n_env
 
@@ -256,12 +269,14 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     # -- the linear update z[k+1] = M v[k] and the command row u = Cu v[k] --------------------
     q = robot.encoder_step
     fa, fb = robot.velocity_filter()
+    # the friction's sign is kept scaled to the voltage limit (it is clipped with the voltage)
+    clip = p.v_max if ni.voltage_saturation else 1.0
     M = np.zeros((lay.n_state, lay.n_work))
     xs = slice(0, nx)
     M[xs, xs] = Ad
     M[xs, lay.applied_prev if ni.computation_delay else lay.applied] = Bd[:, 0]
     if ni.friction:
-        M[xs, lay.friction_sign] = -p.tau_c * Bd[:, 1]
+        M[xs, lay.friction_sign] = -p.tau_c * Bd[:, 1] / clip
     if ne:
         M[xs, lay.environment] = Bd[:, 2:]
     M[lay.counts_prev, lay.counts] = 1.0
@@ -275,10 +290,19 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     if chain.force_filter:                          # b/(z - a) on the (zeroed) Hall counts
         M[lay.hall_filter, lay.hall_filter] = fa
         M[lay.hall_filter, lay.deflection_steps] = fb
-    for held in (lay.reading, lay.capture, lay.last_edge):   # held until overwritten
+    for held in (lay.reading, lay.capture, lay.one):   # held until overwritten
         M[held, held] = 1.0
-    M[lay.counts_angle_prev, plant.index("theta_a")] = 1.0 / q
+    M[lay.edge_time, lay.edge_time] = 1.0             # one sample further in the past
+    M[lay.edge_time, lay.one] = -1.0
+    M[lay.counts_angle_prev, lay.counts_angle] = 1.0
+    M[lay.counts_angle, :] = M[plant.index("theta_a"), :] / q
+    M[lay.counts_angle_step, :] = M[lay.counts_angle, :]
+    M[lay.counts_angle_step, lay.counts_angle] -= 1.0
+    M[lay.deflection_steps, :] = M[lay.deflection, :] / _reading_step(robot)
+    M[lay.deflection_steps, lay.noise_next] = 1.0
+    M[lay.friction_sign, :] = M[plant.index("omega_a"), :] * (clip / p.omega_s)
     Cu = np.zeros((1, lay.n_work))
+    Cu[0, lay.disturbance] = 1.0                    # added to the command, before saturation
     if fused is not None:
         Mb = np.broadcast_to(M, (fused.batch, lay.n_state, lay.n_work)).copy()
         Cub = np.broadcast_to(Cu, (fused.batch, 1, lay.n_work)).copy()
@@ -309,15 +333,17 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     if ne and np.any(plant.d_deflection):
         prof = env_sig @ plant.d_deflection[2:]                 # (K,)
         offset = prof[:, None] if offset is None else offset + prof[:, None]
-    if offset is not None:
-        offset = np.ascontiguousarray(np.broadcast_to(offset, (K, B)))
     n_hold = max(chain.samples(chain.hold, ts), 1)
     if n_hold > 1:                                  # the reference held like the force loop
         ref = ref[(np.arange(K) // n_hold) * n_hold]
-    ref = np.ascontiguousarray(np.broadcast_to(ref, (K, B)))
+    inputs = np.zeros((K, 3 + ne, B))
+    inputs[:, 0] = ref
+    if offset is not None:                          # in sensor steps, one sample ahead
+        inputs[:-1, 1] = offset[1:] / _reading_step(robot)
     if dist is not None:
-        dist = np.ascontiguousarray(np.broadcast_to(dist, (K, B)))
-    env = np.ascontiguousarray(np.broadcast_to(env_sig[:, :, None], (K, ne, B))) if ne else None
+        inputs[:, 2] = dist
+    if ne:
+        inputs[:, 3:] = env_sig[:, :, None]
 
     # -- working buffers ------------------------------------------------------------------------
     va = np.zeros((lay.n_work, B))
@@ -336,9 +362,14 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         # counts_prev = first count, so the first velocity difference is zero
         va[lay.counts_prev] = np.floor(va[plant.index("theta_a")] / q) \
             if ni.encoder_quantization else va[plant.index("theta_a")] / q
-        va[lay.counts_angle_prev] = va[plant.index("theta_a")] / q
+        va[lay.counts_angle_prev] = va[lay.counts_angle] = va[plant.index("theta_a")] / q
+        va[lay.one] = 1.0
+        va[lay.deflection_steps] = va[lay.deflection] / _reading_step(robot)
+        va[lay.friction_sign] = va[plant.index("omega_a")] * (clip / p.omega_s)
         # no edge yet: the first period is "forever" (finite: the matrix multiplies it by 0)
-        va[lay.last_edge] = -1e12
+        va[lay.edge_time] = -1e12
+    if offset is not None:                          # the first sample's noise (later: the matrix)
+        va[lay.deflection_steps] += offset[0] / _reading_step(robot)
     bounds_map = robot.divergence_bounds()
     bounds = np.full((lay.n_state, 1), np.inf)
     for s, b in bounds_map.items():
@@ -351,10 +382,6 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
 
     n_log = (K + log_every - 1) // log_every
     log = np.empty((n_log, lay.n_work, B))
-    ia = plant.index("theta_a")
-    iw = plant.index("omega_a")
-    inv_q = 1.0 / q
-    inv_qd = 1.0 / _reading_step(robot)
     n_cal = chain.samples(chain.auto_zero, ts)
     n_en = chain.samples(chain.enable_at, ts)
     dz = float(chain.dead_zone)
@@ -362,12 +389,9 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     plain_reading = _plain_reading(chain)
     zero_sum, zero = np.zeros(B), np.zeros(B)
     capture = chain.velocity == "capture"
-    thc = np.empty(B)
     if capture:
         dcnt, lvl, frac = np.empty(B), np.empty(B), np.empty(B)
-        moved = np.empty(B, dtype=bool)
-    inv_ws = 1.0 / p.omega_s
-    vmax = p.v_max
+        moved, down = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
     quant_e = ni.encoder_quantization
     quant_f = ni.force_quantization
     sat = ni.voltage_saturation
@@ -375,13 +399,15 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     Mz = M[..., :lay.n_state, :] if per_trial else M
     tmpB = np.empty((B, lay.n_state, 1)) if per_trial else None
     ucol = np.empty((B, 1, 1)) if per_trial else np.empty((1, B))
+    u_row = ucol[:, 0, 0] if per_trial else ucol[0]
     meas_buf = np.empty((len(MEASUREMENTS), B))
     meas = Measurements(meas_buf)
 
     def rows(v):
-        return (v[ia], v[iw], v[lay.counts], v[lay.deflection_steps], v[lay.deflection],
-                v[lay.command], v[lay.applied], v[lay.friction_sign], v[lay.reference],
-                v[lay.environment] if ne else None, v.T[:, :, None], v[:lay.n_state])
+        clipped = (v[lay.clipped] if sat and fric else v[lay.applied] if sat
+                   else v[lay.friction_sign] if fric else None)
+        return (v[lay.counts_angle], v[lay.counts], v[lay.deflection_steps], v[lay.command],
+                v[lay.applied], clipped, v[lay.inputs], v.T[:, :, None], v[:lay.n_state])
 
     rows_a, rows_b = rows(va), rows(vb)
     cur, nxt = va, vb
@@ -390,19 +416,12 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     samples_run = K
     with np.errstate(all="ignore"):
         for k in range(K):
-            (theta, omega, counts, steps, defl, command, applied, friction, ref_now, env_now, v_col,
-             *_) = rc
-            # sensors: encoder counts and the deflection reading
-            np.multiply(theta, inv_q, out=thc)
+            thc, counts, steps, command, applied, clip_rows, inputs_now, v_col, state = rc
+            # sensors: encoder counts and the deflection reading (in steps, from the matrix)
             if quant_e:
                 np.floor(thc, out=counts)
             else:
                 np.copyto(counts, thc)
-            if offset is not None:
-                np.add(defl, offset[k], out=steps)
-                np.multiply(steps, inv_qd, out=steps)
-            else:
-                np.multiply(defl, inv_qd, out=steps)
             if quant_f:
                 np.rint(steps, out=steps)
             if n_cal:                                # auto-zero on the first samples' mean
@@ -410,59 +429,51 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
                     np.add(zero_sum, steps, out=zero_sum)
                     np.divide(zero_sum, k + 1, out=zero)
                 np.subtract(steps, zero, out=steps)
-            np.copyto(ref_now, ref[k])
+            np.copyto(inputs_now, inputs[k])
             # the flexure reading the controller sees: filtered, held, dead zone
             if not plain_reading and k % n_hold == 0:
-                state = rc[-1]
                 src = state[lay.hall_filter] if filt else steps
                 if dz:
                     dead_zone(src, dz, out=state[lay.reading])
                 else:
                     np.copyto(state[lay.reading], src)
             if capture:                              # the capture unit: one count over its period
-                state = rc[-1]
                 prev = state[lay.counts_prev]
                 np.subtract(counts, prev, out=dcnt)
                 if not quant_e:                      # no counts, no edges: the exact difference
                     np.copyto(state[lay.capture], dcnt)
                 else:                                # (some trial of a batch moves most samples)
                     np.not_equal(dcnt, 0.0, out=moved)
-                    np.maximum(counts, prev, out=lvl)            # the count boundary crossed
-                    last = state[lay.counts_angle_prev]
-                    np.subtract(lvl, last, out=lvl)
-                    np.subtract(thc, last, out=frac)
-                    np.divide(lvl, frac, out=frac, where=moved)
-                    np.add(frac, k - 1, out=frac)                # edge time, in samples
-                    np.subtract(frac, state[lay.last_edge], out=lvl)   # period, in samples
-                    np.copyto(state[lay.last_edge], frac, where=moved)
-                    np.divide(dcnt, lvl, out=state[lay.capture], where=moved)
-            if ne:
-                np.copyto(env_now, env[k])
+                    # the last count boundary crossed: the new count going up, the one above
+                    # it going down (two counts in one sample happen near full speed)
+                    np.less(dcnt, 0.0, out=down)
+                    np.add(counts, down, out=lvl)
+                    np.subtract(lvl, state[lay.counts_angle_prev], out=lvl)
+                    # the edge's time after sample k - 1, in samples (linear interpolation);
+                    # where nothing moved these are 0/0 and are not kept (putmask)
+                    np.divide(lvl, state[lay.counts_angle_step], out=frac)
+                    np.subtract(frac, state[lay.edge_time], out=lvl)   # the period, in samples
+                    np.divide(dcnt, lvl, out=lvl)
+                    np.putmask(state[lay.capture], moved, lvl)
+                    np.putmask(state[lay.edge_time], moved, frac)
             # controller
             if fused is None:
                 np.dot(Cm, cur, out=meas_buf)
-                u = controller(k * ts, meas, ref_now)
-                np.copyto(command, u)
+                np.copyto(u_row, controller(k * ts, meas, inputs_now[0]))
+                if dist is not None:
+                    np.add(u_row, inputs_now[2], out=u_row)
             elif per_trial:
                 np.matmul(Cu, v_col, out=ucol)
-                np.copyto(command, ucol[:, 0, 0])
             else:
                 np.dot(Cu, cur, out=ucol)
-                np.copyto(command, ucol[0])
-            if dist is not None:
-                np.add(command, dist[k], out=command)
             if k < n_en:                             # the loop is enabled at enable_at
-                command.fill(0.0)
-            if sat:
-                np.minimum(command, vmax, out=applied)
-                np.maximum(applied, -vmax, out=applied)
-            else:
-                np.copyto(applied, command)
-            if fric:
-                np.multiply(omega, inv_ws, out=friction)
-                np.minimum(friction, 1.0, out=friction)
-                np.maximum(friction, -1.0, out=friction)
+                u_row.fill(0.0)
+            np.copyto(applied, u_row)
+            if clip_rows is not None:                # saturation and the friction's sign
+                np.minimum(clip_rows, clip, out=clip_rows)
+                np.maximum(clip_rows, -clip, out=clip_rows)
             if k % log_every == 0:
+                np.copyto(command, u_row)
                 np.copyto(log[log_j], cur)
                 log_j += 1
             # plant, sensor filter, controller and delay states
