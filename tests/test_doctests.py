@@ -21,6 +21,7 @@ DOCTESTED = {
     "handson_lab.measure.sine", "handson_lab.measure.sweep", "handson_lab.measure.step",
     "handson_lab.measure.verdict",
     "handson_lab.experiments.step", "handson_lab.experiments.sweep",
+    "handson_lab.models.impedance_laws",
     "handson_lab.experiments.force", "handson_lab.experiments.specs",
     "handson_lab.models.motor", "handson_lab.models.drivetrain", "handson_lab.models.environments",
     "handson_lab.models.plant", "handson_lab.models.pivot",

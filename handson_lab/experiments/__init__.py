@@ -1,8 +1,10 @@
 """The protocols that run the virtual robot: one file per family of experiments.
 
-- ``step``: step tests, and the search for the gain where a loop stops being stable (Module 1's
-  PD position loop: :func:`pd_chatter_gain`);
-- ``sweep``: the original lab's sine-sweep Bode protocol (:func:`sine_sweep`), giving the same
+- ``step``: step tests, the oscillation criterion they judge by (:data:`CRITERIA`,
+  :func:`sensor_quantum`), and the search for the gain where a loop stops being stable
+  (Module 1's PD position loop: :func:`pd_chatter_gain`);
+- ``sweep``: the original lab's sine-sweep Bode protocols (:func:`sine_sweep`, Module 6's
+  :func:`force_bandwidth_sweep`, Module 1's velocity test and bandwidths), giving the same
   :class:`~handson_lab.measure.SweepResult` as a real robot's log;
 - ``force``: the force loop on the clamped handle (Modules 2 and 3): the chatter gain by
   experiment, the linear loop's critical gain, the noise estimate, the ripple along the gains;
@@ -17,18 +19,19 @@ from .._lazy import lazy_exports
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {
     "step": ("StepResult", "step_test", "GainSearch", "gain_search", "pd_chatter_gain",
              "LAB_PD_GAINS", "LAB_PD_STEP", "LAB_PD_DURATION", "LAB_PD_KP_GRID",
-             "LAB_PD_KD_GRID", "LAB_PD_VERDICT"),
-    "sweep": ("sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATION_TIME"),
+             "LAB_PD_KD_GRID", "LAB_PD_VERDICT", "CRITERIA", "sensor_quantum",
+             "oscillation_duration", "oscillation_verdicts"),
+    "sweep": ("sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATION_TIME",
+              "ORIGINAL_VELOCITY_AMPLITUDE", "velocity_bode_test", "Module1Bandwidths",
+              "module1_bandwidths"),
     "force": ("ChatterGain", "force_chatter_gain", "LAB_FORCE_STEP", "LAB_FORCE_KI_RATIO",
               "LAB_CHATTER_GAINS", "LAB_CHATTER_DURATION", "staggered_set_points",
               "lab_force_chatter_gain", "force_loop_critical_gain", "noise_chatter_gain",
-              "RippleScan", "ripple_scan", "CRITERIA", "sensor_quantum",
-              "oscillation_duration", "oscillation_verdicts"),
+              "RippleScan", "ripple_scan"),
     "specs": ("SpeedResult", "speed_test", "ContinuousForce", "continuous_force"),
-    "bandwidth": ("ORIGINAL_VELOCITY_AMPLITUDE", "velocity_bode_test",
-                  "MODULE6_AMPLITUDES", "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
-                  "SlewBound", "slew_bound", "RemedyGrid", "remedy_grid", "Module1Bandwidths",
-                  "module1_bandwidths", "SweepDifference", "sweep_difference"),
+    "bandwidth": ("MODULE6_AMPLITUDES", "MODULE6_BIAS_RATIO", "AmplitudeRuns", "amplitude_runs",
+                  "SlewBound", "slew_bound", "RemedyGrid", "remedy_grid", "SweepDifference",
+                  "sweep_difference"),
     "wall": ("cascade_gains", "linear_options", "hand_holding", "hand_pressing", "handle_motion",
              "BackdriveSearch", "backdrive_search", "WallGrid", "wall_grid", "MassSpringRuns",
              "mass_spring_runs", "drive_amplitude", "WALL_QUANTA"),

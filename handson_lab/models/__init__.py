@@ -13,7 +13,11 @@ independently (state-space matrices against Laplace-domain algebra), and the vir
 - ``plant``: the virtual robot's full linear plant (Figure 3 with the handle, the motor's
   inductance and its environment), its exact zero-order-hold discretization, and the same as
   a python-control system (:func:`sea_plant_ss`);
-- ``pivot``: Module 3's compliant cross-flexure pivot: formula (1), a beam model, as built.
+- ``pivot``: Module 3's compliant cross-flexure pivot: formula (1), a beam model, as built;
+- ``impedance_laws``: Module 5's impedance blocks (wall, mass-spring) and the impedance they
+  ask for;
+- ``impedance_control``: Figure 4's cascade as python-control blocks, its loops and limits;
+- ``output_impedance``: Module 4's output impedance of the drive, unpowered, locked, controlled.
 
 Names are re-exported here (``from handson_lab.models import sea_plant_ss``); each submodule is
 imported on first use, so the simulator never loads SymPy or python-control.
@@ -30,10 +34,11 @@ __getattr__, __dir__, __all__ = lazy_exports(__name__, {
                      "TorqueProfile", "hand_parameters"),
     "plant": ("PlantModel", "plant_model", "discretize_zoh", "sea_plant_ss"),
     "pivot": ("pivot_stiffness", "pivot_beam_stiffness", "AsBuiltPivot", "as_built_pivot"),
-    "impedance_control": ("CascadeGains", "POSITIONS", "wall_law", "mass_spring_law",
-                          "cascade_blocks", "cascade_system", "velocity_loop", "force_loop",
-                          "force_open_loop", "rendered_impedance", "desired_impedance",
-                          "velocity_filter_corner", "mass_spring_frequency", "loop_phases",
-                          "force_gain_limit", "wall_stiffness_limit"),
+    "impedance_laws": ("wall_law", "mass_spring_law", "mass_spring_frequency",
+                       "desired_impedance"),
+    "impedance_control": ("CascadeGains", "POSITIONS", "cascade_blocks", "cascade_system",
+                          "velocity_loop", "force_loop", "force_open_loop", "rendered_impedance",
+                          "velocity_filter_corner", "loop_phases", "force_gain_limit",
+                          "wall_stiffness_limit"),
     "output_impedance": ("IMPEDANCE_CASES", "locked_handle_ss", "output_impedance_ss", "ripple_ss"),
 })
