@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from handson_lab.controllers import PI
+from handson_lab.experiments.step import sensor_quantum
 from handson_lab.presets import PRESETS, preset, pulse
 from handson_lab.robot import (CAPTURE_CLOCK, HALL_COUNT, TELEMETRY_FORCE_STEP, Free,
                                PositionProfile, Robot, SignalChain, dead_zone, simulate,
@@ -140,3 +141,20 @@ def test_capture_unit_without_encoder_counts_is_the_exact_difference():
     tr = simulate(r, lambda t, m, ref: np.full_like(m.force, 3.0), 0.0, 0.3)
     w_true = tr.omega_a[0, -500:] / r.N
     assert np.max(np.abs(tr.pulley_velocity_meas[0, -500:] / w_true - 1.0)) < 0.01
+
+
+def test_a_count_is_a_deflection_on_a_swapped_pivot():
+    # the compliant pivot on a chain calibrated on the device's own flexure: one count is the
+    # stiff pivot's deflection per 85/4096 N, so a smaller force on the softer pivot
+    k_stiff, k_soft = Robot().params.kf, 0.4 * Robot().params.kf
+    chain = SignalChain(hall_counts=True, count_stiffness=k_stiff)
+    q = HALL_COUNT * Robot().params.Lh / k_stiff                   # rad per count, any pivot
+    r = Robot(params=Robot().params.replace(kf=k_soft), chain=chain)
+    assert sensor_quantum(r) == pytest.approx(HALL_COUNT * 0.4)
+    env = PositionProfile(lambda t: -np.full_like(t, 7.3 * q))     # 7.3 counts of deflection
+    rr = Robot(params=r.params, environment=env, chain=chain).replace(**LIN, bm=10.0)
+    tr = simulate(rr, lambda t, m, ref: 0.0 * m.force, 0.0, 0.01)
+    # read as 7 counts, each worth k_soft*q/Lh newtons of the soft pivot's force
+    assert tr.force_meas[0, -1] == pytest.approx(7 * k_soft * q / r.params.Lh, rel=1e-9)
+    with pytest.raises(ValueError, match="count_stiffness"):
+        SignalChain(count_stiffness=-1.0)

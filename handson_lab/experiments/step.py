@@ -243,7 +243,8 @@ def sensor_quantum(robot: Robot, signal: str = "force") -> float:
     :func:`~handson_lab.measure.oscillation_verdict` judges a tone against.
 
     - ``"force"``, ``"force_meas"`` (N): one Hall ADC count, 85/4096 N, if the signal chain
-      reads counts (``robot.chain.hall_counts``, as built: original-lab.md, "hall2Force");
+      reads counts (``robot.chain.hall_counts``, as built: original-lab.md, "hall2Force"),
+      times ``kf/count_stiffness`` on a pivot the count was not calibrated on;
       else the plain robot's step, the paper's 0.05 N (device-facts.md; ``Robot.force_step``);
     - ``"theta_a"``, ``"theta_a_meas"`` (rad, motor): one encoder count, 2*pi/64;
     - ``"theta_p"``, ``"theta_h"`` (rad, pulley side): that count over the total ratio N.
@@ -253,8 +254,11 @@ def sensor_quantum(robot: Robot, signal: str = "force") -> float:
     if not isinstance(robot, Robot):
         raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
     if signal in ("force", "force_meas"):
-        return float(HALL_COUNT if getattr(_chain_of(robot), "hall_counts", False)
-                     else robot.force_step)
+        chain = _chain_of(robot)
+        if not getattr(chain, "hall_counts", False):
+            return float(robot.force_step)
+        # a count is a deflection: 85/4096 N on the pivot it was calibrated on
+        return float(HALL_COUNT * robot.params.kf / (chain.count_stiffness or robot.params.kf))
     if signal in _ANGLES:
         return float(robot.encoder_step / (1.0 if _ANGLES[signal] else robot.N))
     raise ValueError(f"signal must be 'force', 'force_meas' or one of {tuple(_ANGLES)} (a "

@@ -10,6 +10,9 @@ switch; ``SignalChain()`` is the plain robot of Modules 1 to 3 (none of them), a
 field               as built (original-lab.md)
 =================== ============================================================================
 ``hall_counts``     the Hall reading in ADC counts of 85/4096 N (``force = counts*(5/4096)*(1/5)*85``)
+``count_stiffness`` the pivot that 85/4096 N per count holds for: the sensor counts the magnets'
+                    displacement, so on another pivot a count is the same deflection and another
+                    force (None: every pivot's count is 85/4096 N, as if counted in newtons)
 ``auto_zero``       counts zeroed on their mean over the first 0.1 s ("Automatic Calibration")
 ``force_filter``    0.004988/(z - 0.995) on the counts at 10 kHz, *inside* the loop: the loop feeds
                     back, and the host logs, the filtered force
@@ -70,6 +73,12 @@ class SignalChain:
     hall_counts : bool
         Quantize the Hall reading in ADC counts of :data:`HALL_COUNT` N (else in the robot's
         ``q_defl`` steps, the 0.05 N resolution of Modules 1 to 3).
+    count_stiffness : float or None
+        N*m/rad: the flexure on which one count is :data:`HALL_COUNT` N, i.e. a deflection of
+        ``HALL_COUNT*Lh/count_stiffness`` rad on any pivot (the device's own flexure when a
+        pivot is swapped, Module 3). None: the robot's own ``kf``, so that a count is
+        :data:`HALL_COUNT` N on every pivot. The force the loop reads stays calibrated to the
+        robot's pivot either way (the lab weighs it in).
     auto_zero : float
         s of calibration at the start (0.1 as built; 0: none).
     force_filter : bool
@@ -85,6 +94,7 @@ class SignalChain:
     """
 
     hall_counts: bool = False
+    count_stiffness: float | None = None
     auto_zero: float = 0.0
     force_filter: bool = False
     hold: float = 0.0
@@ -97,6 +107,10 @@ class SignalChain:
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ValueError(f"SignalChain.{name} must be True or False, "
                                  f"got {getattr(self, name)!r}")
+        k = self.count_stiffness
+        if k is not None and not (isinstance(k, (int, float)) and math.isfinite(k) and k > 0):
+            raise ValueError(f"SignalChain.count_stiffness must be None or a stiffness > 0 "
+                             f"(N*m/rad), got {k!r}")
         for name in ("auto_zero", "hold", "dead_zone", "enable_at"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):

@@ -158,7 +158,7 @@ def _reading_step(robot: Robot) -> float:
     """One step of the Hall reading in rad of deflection: an ADC count (as built) or q_defl."""
     p = robot.params
     if robot.chain.hall_counts:
-        return HALL_COUNT * p.Lh / p.kf
+        return HALL_COUNT * p.Lh / (robot.chain.count_stiffness or p.kf)
     return p.q_defl
 
 
