@@ -404,90 +404,103 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
     meas = Measurements(meas_buf)
 
     def rows(v):
+        """The views of ``v`` the per-sample steps use, made once (a view costs a numpy call)."""
         clipped = (v[lay.clipped] if sat and fric else v[lay.applied] if sat
                    else v[lay.friction_sign] if fric else None)
         return (v[lay.counts_angle], v[lay.counts], v[lay.deflection_steps], v[lay.command],
-                v[lay.applied], clipped, v[lay.inputs], v.T[:, :, None], v[:lay.n_state])
+                v[lay.applied], clipped, v[lay.inputs], v.T[:, :, None], v[:lay.n_state],
+                v[lay.hall_filter] if filt else v[lay.deflection_steps], v[lay.reading],
+                v[lay.counts_prev], v[lay.capture], v[lay.edge_time], v[lay.counts_angle_prev],
+                v[lay.counts_angle_step])
 
     rows_a, rows_b = rows(va), rows(vb)
+    i_state = 8                                     # rows()'s view of the state rows
+    abs_state = np.empty((lay.n_state, B))          # the divergence check's buffers
+    in_bounds = np.empty((lay.n_state, B), dtype=bool)
     cur, nxt = va, vb
     rc, rn = rows_a, rows_b
     log_j = 0
     samples_run = K
+    # numpy's functions as locals: the loop below calls about twenty a sample
+    floor, rint, add, subtract, divide, copyto = (np.floor, np.rint, np.add, np.subtract,
+                                                  np.divide, np.copyto)
+    not_equal, less, putmask, minimum, maximum, dot = (np.not_equal, np.less, np.putmask,
+                                                       np.minimum, np.maximum, np.dot)
     with np.errstate(all="ignore"):
         for k in range(K):
-            thc, counts, steps, command, applied, clip_rows, inputs_now, v_col, state = rc
+            (thc, counts, steps, command, applied, clip_rows, inputs_now, v_col, state, src,
+             reading, prev, captured, edge_time, angle_prev, angle_step) = rc
             # sensors: encoder counts and the deflection reading (in steps, from the matrix)
             if quant_e:
-                np.floor(thc, out=counts)
+                floor(thc, out=counts)
             else:
-                np.copyto(counts, thc)
+                copyto(counts, thc)
             if quant_f:
-                np.rint(steps, out=steps)
+                rint(steps, out=steps)
             if n_cal:                                # auto-zero on the first samples' mean
                 if k < n_cal:
-                    np.add(zero_sum, steps, out=zero_sum)
-                    np.divide(zero_sum, k + 1, out=zero)
-                np.subtract(steps, zero, out=steps)
-            np.copyto(inputs_now, inputs[k])
+                    add(zero_sum, steps, out=zero_sum)
+                    divide(zero_sum, k + 1, out=zero)
+                subtract(steps, zero, out=steps)
+            copyto(inputs_now, inputs[k])
             # the flexure reading the controller sees: filtered, held, dead zone
             if not plain_reading and k % n_hold == 0:
-                src = state[lay.hall_filter] if filt else steps
                 if dz:
-                    dead_zone(src, dz, out=state[lay.reading])
+                    dead_zone(src, dz, out=reading)
                 else:
-                    np.copyto(state[lay.reading], src)
+                    copyto(reading, src)
             if capture:                              # the capture unit: one count over its period
-                prev = state[lay.counts_prev]
-                np.subtract(counts, prev, out=dcnt)
+                subtract(counts, prev, out=dcnt)
                 if not quant_e:                      # no counts, no edges: the exact difference
-                    np.copyto(state[lay.capture], dcnt)
+                    copyto(captured, dcnt)
                 else:                                # (some trial of a batch moves most samples)
-                    np.not_equal(dcnt, 0.0, out=moved)
+                    not_equal(dcnt, 0.0, out=moved)
                     # the last count boundary crossed: the new count going up, the one above
                     # it going down (two counts in one sample happen near full speed)
-                    np.less(dcnt, 0.0, out=down)
-                    np.add(counts, down, out=lvl)
-                    np.subtract(lvl, state[lay.counts_angle_prev], out=lvl)
+                    less(dcnt, 0.0, out=down)
+                    add(counts, down, out=lvl)
+                    subtract(lvl, angle_prev, out=lvl)
                     # the edge's time after sample k - 1, in samples (linear interpolation);
                     # where nothing moved these are 0/0 and are not kept (putmask)
-                    np.divide(lvl, state[lay.counts_angle_step], out=frac)
-                    np.subtract(frac, state[lay.edge_time], out=lvl)   # the period, in samples
-                    np.divide(dcnt, lvl, out=lvl)
-                    np.putmask(state[lay.capture], moved, lvl)
-                    np.putmask(state[lay.edge_time], moved, frac)
+                    divide(lvl, angle_step, out=frac)
+                    subtract(frac, edge_time, out=lvl)           # the period, in samples
+                    divide(dcnt, lvl, out=lvl)
+                    putmask(captured, moved, lvl)
+                    putmask(edge_time, moved, frac)
             # controller
             if fused is None:
                 np.dot(Cm, cur, out=meas_buf)
-                np.copyto(u_row, controller(k * ts, meas, inputs_now[0]))
+                copyto(u_row, controller(k * ts, meas, inputs_now[0]))
                 if dist is not None:
-                    np.add(u_row, inputs_now[2], out=u_row)
+                    add(u_row, inputs_now[2], out=u_row)
             elif per_trial:
                 np.matmul(Cu, v_col, out=ucol)
             else:
-                np.dot(Cu, cur, out=ucol)
+                dot(Cu, cur, out=ucol)
             if k < n_en:                             # the loop is enabled at enable_at
                 u_row.fill(0.0)
-            np.copyto(applied, u_row)
+            copyto(applied, u_row)
             if clip_rows is not None:                # saturation and the friction's sign
-                np.minimum(clip_rows, clip, out=clip_rows)
-                np.maximum(clip_rows, -clip, out=clip_rows)
+                minimum(clip_rows, clip, out=clip_rows)
+                maximum(clip_rows, -clip, out=clip_rows)
             if k % log_every == 0:
-                np.copyto(command, u_row)
-                np.copyto(log[log_j], cur)
+                copyto(command, u_row)
+                copyto(log[log_j], cur)
                 log_j += 1
             # plant, sensor filter, controller and delay states
             if per_trial:
                 np.matmul(Mz, v_col, out=tmpB)
-                np.copyto(rn[-1], tmpB[:, :, 0].T)   # the state rows of the next v
+                copyto(rn[i_state], tmpB[:, :, 0].T)   # the state rows of the next v
             else:
-                np.dot(Mz, cur, out=rn[-1])
+                dot(Mz, cur, out=rn[i_state])
             if k < n_en and lay.n_controller:
-                rn[-1][lay.controller] = 0.0
+                rn[i_state][lay.controller] = 0.0
             cur, nxt = nxt, cur
             rc, rn = rn, rc
             if (k + 1) % check_every == 0 or k == K - 1:
-                bad = ~np.all(np.abs(cur[:lay.n_state]) <= bounds, axis=0) & alive
+                np.abs(rc[i_state], out=abs_state)
+                np.less_equal(abs_state, bounds, out=in_bounds)
+                bad = ~in_bounds.all(axis=0) & alive
                 if bad.any():
                     diverged_step[bad] = k + 1
                     alive &= ~bad
