@@ -77,13 +77,17 @@ class Preset:
 
     def robot(self, robot=None):
         """``robot`` with this chain; by default the robot identified on the real logs
-        (:data:`~handson_lab.device.IDENTIFIED_DEVICE`, handle clamped)."""
+        (:data:`~handson_lab.device.IDENTIFIED_DEVICE`, handle clamped).
+
+        The robot's ``chain.count_stiffness`` stays: which pivot the Hall sensor was calibrated
+        on belongs to the robot, not to the model's firmware."""
         from .device import IDENTIFIED_DEVICE
         from .robot.virtual import Robot
         robot = Robot(params=IDENTIFIED_DEVICE) if robot is None else robot
         if not isinstance(robot, Robot):
             raise ValueError(f"robot must be a Robot, got {type(robot).__name__}")
-        return robot.replace(chain=self.chain)
+        return robot.replace(chain=self.chain.replace(
+            count_stiffness=robot.chain.count_stiffness))
 
 
 def pulse(t, amplitude: float = 5.0, period: float = 5.0, delay: float = 3.0,

@@ -3,7 +3,7 @@
 
 The robots are composed as the notebook's ``pivot_robot`` composes them: Module 2's preset on
 the identified robot with another ``kf``, then ``count_stiffness`` set on the preset's chain
-(``Preset.robot`` replaces a robot's chain wholesale, so it must come after). Hand values
+(``Preset.robot`` keeps a robot's ``count_stiffness`` too). Hand values
 from original-lab.md's hall2Force (85/4096 N per count) and the two stiffnesses.
 """
 
@@ -35,12 +35,12 @@ def _pivot_robot(k, count_stiffness=K_STIFF, **switches):
     return robot.replace(**switches) if switches else robot
 
 
-def test_preset_robot_replaces_the_chain_so_the_count_is_set_after():
+def test_preset_robot_keeps_the_robots_count_calibration():
     d = IDENTIFIED_DEVICE.replace(kf=K_SOFT)
     on_robot = Robot(params=d).replace(
         chain=_module2(1.0).chain.replace(count_stiffness=K_STIFF))
-    assert _module2(1.0).robot(on_robot).chain.count_stiffness is None   # lost
-    assert _pivot_robot(K_SOFT).chain.count_stiffness == K_STIFF          # kept
+    assert _module2(1.0).robot(on_robot).chain.count_stiffness == K_STIFF  # the robot's
+    assert _pivot_robot(K_SOFT).chain.count_stiffness == K_STIFF
 
 
 def test_a_count_dead_zone_and_stagger_on_each_pivot():
