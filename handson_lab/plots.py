@@ -103,8 +103,9 @@ def _mark_bandwidth(ax, w_b, level_db, color, text, k=0):
     # Below and left of the marker, under the flat low-frequency part of the curve (above it
     # the text would run into the axes' top edge); each further curve's one line lower, so
     # near-equal bandwidths do not collide.
-    ax.annotate(text, (w_b, level_db), textcoords="offset points", xytext=(-5, -6 - 12 * k),
-                ha="right", va="top", color=color, fontsize=9)
+    if text:
+        ax.annotate(text, (w_b, level_db), textcoords="offset points", xytext=(-5, -6 - 12 * k),
+                    ha="right", va="top", color=color, fontsize=9)
     return line
 
 
@@ -195,7 +196,8 @@ def _hz_axis(ax):
 def gain_plot(freq, gains, labels=None, *, freq_unit: str = "Hz", mark_bandwidth: bool = True,
               level_db: float = HALF_POWER_DB, reference: float | None = None,
               title: str | None = None, gain_label: str = DEFAULT_GAIN_LABEL,
-              scale: str | None = None, phases=None) -> Figure:
+              scale: str | None = None, phases=None,
+              bandwidth_in_legend: bool = False) -> Figure:
     """Bode gain plot of measured data against log frequency, with the −3 dB level marked.
 
     The gain is shown in dB where the −3 dB level is drawn (a student compares the two), and on
@@ -219,6 +221,9 @@ def gain_plot(freq, gains, labels=None, *, freq_unit: str = "Hz", mark_bandwidth
     reference : float, optional
         The gain the −3 dB level is taken from (linear); default: each data set's
         lowest-frequency gain.
+    bandwidth_in_legend : bool
+        Write each bandwidth in its data set's legend entry instead of beside its marker
+        (for several curves whose notes would run into each other).
     title : str, optional
     gain_label : str
         The gain's name and unit, e.g. ``"|θa / θref|"`` or ``"gain |ω/V| ((rad/s)/V)"``; in dB
@@ -265,18 +270,22 @@ def gain_plot(freq, gains, labels=None, *, freq_unit: str = "Hz", mark_bandwidth
         c = colors[k % len(colors)]
         f = np.asarray(f, dtype=float)
         g = np.asarray(g, dtype=float)
-        ax.plot(f, to_axis(g), "-", marker=markers[k % len(markers)], ms=2.5 + widths[k],
-                mfc="none" if k else c, lw=widths[k], color=c, label=label, zorder=2 + k)
         if mark_bandwidth:
             ref = g[0] if reference is None else reference
             lvl = ref * 10 ** (level_db / 20)
-            level_line = ax.axhline(to_axis(lvl), color=c, ls=LEVEL, lw=0.8, alpha=0.7)
             fb = measured_bandwidth(f * to_hz, g, level_db=level_db,
                                     reference="first" if reference is None else reference
                                     ).hz / to_hz
-            if math.isfinite(fb):
+            note = f"bandwidth {fb:.3g} {freq_unit}" if math.isfinite(fb) else None
+            if note and bandwidth_in_legend:
+                label = f"{label}, {note}"
+        ax.plot(f, to_axis(g), "-", marker=markers[k % len(markers)], ms=2.5 + widths[k],
+                mfc="none" if k else c, lw=widths[k], color=c, label=label, zorder=2 + k)
+        if mark_bandwidth:
+            level_line = ax.axhline(to_axis(lvl), color=c, ls=LEVEL, lw=0.8, alpha=0.7)
+            if note:
                 bw_line = _mark_bandwidth(ax, fb, to_axis(lvl), c,
-                                          f"bandwidth {fb:.3g} {freq_unit}", k)
+                                          None if bandwidth_in_legend else note, k)
         if phases is not None and phases_l[k] is not None:
             ax_ph.plot(f, np.degrees(np.asarray(phases_l[k], dtype=float)), "-",
                        marker=markers[k % len(markers)], ms=2.5 + widths[k],

@@ -100,18 +100,6 @@ def amplitude_plot(sweep, *, bound=None, label: str | None = None, title: str | 
     return fig
 
 
-def _bandwidths_to_legend(ax, bandwidths) -> None:
-    """Take gain_plot's bandwidth notes off the axes, where several curves' notes run into the
-    curves and each other: the legend's labels carry the bandwidths (``bandwidths``, computed
-    as gain_plot does; the notes it wrote must say the same)."""
-    notes = [t for t in ax.texts if t.get_text().startswith("bandwidth ")]
-    said = sorted(t.get_text() for t in notes)
-    if said != sorted(f"bandwidth {b.hz:.3g} Hz" for b in bandwidths if b.found):
-        raise AssertionError(f"gain_plot marked other bandwidths than the legend: {said}")
-    for t in notes:
-        t.remove()
-
-
 def bound_plot(runs, bound=None, *, extra=None, title: str | None = None) -> Figure:
     """Every amplitude's gains on one axes, each with its speed bound in its colour; each
     curve's bandwidth is marked (dotted) and written in its legend entry.
@@ -130,13 +118,10 @@ def bound_plot(runs, bound=None, *, extra=None, title: str | None = None) -> Fig
     for lab, s in dict(extra or {}).items():
         sweeps.append(s)
         labels.append(lab)
-    bandwidths = [s.bandwidth() for s in sweeps]
     fig = gain_plot([np.asarray(s.frequencies) for s in sweeps], [s.gains for s in sweeps],
-                    [f"{lab}, bandwidth {b.hz:.3g} Hz" if b.found else lab
-                     for lab, b in zip(labels, bandwidths)],
-                    reference=1.0, title=title, gain_label="|F / F_ref|")
+                    labels, reference=1.0, title=title, gain_label="|F / F_ref|",
+                    bandwidth_in_legend=True)
     ax = fig.axes[0]
-    _bandwidths_to_legend(ax, bandwidths)
     if bound is not None:
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         for k, n in enumerate(runs.names):
