@@ -28,7 +28,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg, get_hinting_flag
 from matplotlib.figure import Figure
 from matplotlib.font_manager import fontManager, get_font
-from matplotlib.ft2font import FT2Font, RenderMode
+from matplotlib.ft2font import FT2Font
 from matplotlib.ticker import FixedLocator, FuncFormatter, MaxNLocator, NullLocator
 from matplotlib.transforms import ScaledTranslation
 
@@ -37,6 +37,11 @@ from .measure.step import response_metrics
 from .measure.sweep import HALF_POWER_DB
 from .style import (INSTANT, LEVEL, UNSTABLE_STYLE, format_frequency, format_pole, format_time,
                     half_power_label)
+
+try:  # matplotlib 3.11's glyph interface; on an older matplotlib the panels draw text as usual
+    from matplotlib.ft2font import RenderMode
+except ImportError:
+    RenderMode = None
 
 __all__ = ["LoopView", "TraceView"]
 
@@ -65,8 +70,8 @@ class _PanelRenderer(RendererAgg):
     ``FT2Font._layout``, ``_set_transform`` and ``_render_glyph``).
     """
 
-    _glyph_api = all(hasattr(FT2Font, name) for name in ("_layout", "_render_glyph",
-                                                         "_set_transform"))
+    _glyph_api = RenderMode is not None and all(
+        hasattr(FT2Font, name) for name in ("_layout", "_render_glyph", "_set_transform"))
 
     def get_text_width_height_descent(self, s, prop, ismath):
         if ismath:
