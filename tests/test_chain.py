@@ -158,3 +158,12 @@ def test_a_count_is_a_deflection_on_a_swapped_pivot():
     assert tr.force_meas[0, -1] == pytest.approx(7 * k_soft * q / r.params.Lh, rel=1e-9)
     with pytest.raises(ValueError, match="count_stiffness"):
         SignalChain(count_stiffness=-1.0)
+
+
+def test_a_held_sweep_reference_is_the_sines_at_the_held_samples():
+    from handson_lab.experiments.sweep import sweep_reference
+    t = np.arange(95) * 1e-4
+    f = np.array([0.5, 7.0, 12.0])
+    held = sweep_reference(t, f, 2.0, -3.0, hold=10)
+    k = (np.arange(95) // 10) * 10                       # the chain's 1 kHz hold
+    np.testing.assert_array_equal(held, -3.0 + 2.0 * np.sin(2 * np.pi * np.outer(t[k], f)))

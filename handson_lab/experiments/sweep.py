@@ -42,8 +42,14 @@ __all__ = ["sine_sweep", "sweep_reference", "force_bandwidth_sweep", "CALIBRATIO
 
 
 def sweep_reference(t_local: np.ndarray, frequencies: np.ndarray, amplitude: float,
-                    bias: float) -> np.ndarray:
-    """``bias + A*sin(2*pi*f*tau)`` for each trial: shape (len(t_local), len(frequencies))."""
+                    bias: float, hold: int = 1) -> np.ndarray:
+    """``bias + A*sin(2*pi*f*tau)`` for each trial: shape (len(t_local), len(frequencies)).
+
+    With ``hold`` > 1 each value is kept for ``hold`` samples, as a chain that holds the
+    reference has it (the sines are then computed at the held samples only)."""
+    if hold > 1:
+        held = sweep_reference(t_local[::hold], frequencies, amplitude, bias)
+        return np.repeat(held, hold, axis=0)[:len(t_local)]
     return bias + amplitude * np.sin(2.0 * math.pi * np.outer(t_local, frequencies))
 
 
@@ -224,7 +230,10 @@ def force_bandwidth_sweep(amplitude: float, *, robot: Robot | None = None,
     if mode == "batch":
         ref = np.empty((n_cal + K_trial + 1, freqs.size))
         ref[:n_cal] = bias
-        ref[n_cal:] = sweep_reference(t_loc, freqs, amplitude, bias)
+        # held as the chain holds it (n_cal is a whole number of holds: the same values)
+        hold = max(robot.chain.samples(robot.chain.hold, ts), 1)
+        ref[n_cal:] = sweep_reference(t_loc, freqs, amplitude, bias,
+                                      hold=hold if n_cal % hold == 0 else 1)
         tr = simulate(robot, controller, ref, log_every=every, seed=seed)
         j0 = n_cal // every + 1                             # the first log at t' = 0.02 s
         y = tr.force_meas[:, j0:j0 + spt].reshape(-1)
