@@ -170,12 +170,14 @@ class _PanelCanvas(FigureCanvasAgg):
     """An Agg canvas that draws with :class:`_PanelRenderer`."""
 
     def get_renderer(self):
-        w, h = self.get_width_height(physical=True)
-        key = w, h, self.figure.dpi
-        if self._lastKey != key:
-            self.renderer = _PanelRenderer(w, h, self.figure.dpi)
-            self._lastKey = key
-        return self.renderer
+        # The base class decides the size (whole pixels on matplotlib 3.11, the figure's exact
+        # size on 3.10) and when a new renderer is due; this canvas draws with a panel
+        # renderer of that size.
+        renderer = super().get_renderer()
+        if not isinstance(renderer, _PanelRenderer):
+            renderer = self.renderer = _PanelRenderer(renderer.width, renderer.height,
+                                                      self.figure.dpi)
+        return renderer
 
 
 def _png(rgba: np.ndarray) -> bytes:

@@ -139,7 +139,7 @@ def render_png(fig: Figure, dpi: int = 80) -> bytes:
     finally:
         if not own and getattr(old, "manager", None) is not None:
             fig.set_canvas(old)
-    width, height = canvas.renderer.width, canvas.renderer.height
+    height, width = np.asarray(canvas.renderer.buffer_rgba()).shape[:2]
     return _png(np.frombuffer(buf.getbuffer(), dtype=np.uint8).reshape(height, width, 4))
 
 

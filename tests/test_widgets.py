@@ -220,6 +220,12 @@ def _pixels(png):
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGBA")).astype(int)
 
 
+#: The text-raster cache needs matplotlib 3.11's glyph interface; an older matplotlib draws
+#: panel text as usual (the images still have to be matplotlib's).
+_needs_glyph_api = pytest.mark.skipif(not views._PanelRenderer._glyph_api,
+                                      reason="matplotlib without the 3.11 glyph interface")
+
+
 def _matplotlib_png(fig, dpi):
     """The same figure saved by matplotlib's own Agg canvas and Pillow's PNG writer."""
     import io
@@ -273,6 +279,7 @@ def test_a_transparent_figure_keeps_its_alpha():
     assert diff.max() <= 6 and np.count_nonzero(diff > 1) < 1e-3 * diff.size
 
 
+@_needs_glyph_api
 def test_a_redraw_rasterizes_only_the_texts_it_has_not_drawn_before(monkeypatch):
     fig = _texty_figure()
     widgets.render_png(fig, 72)
@@ -316,6 +323,7 @@ def test_a_panel_lays_its_view_out_on_whole_pixels_of_its_image():
             assert 0 <= box.x0 and box.x1 <= fig.bbox.width and 0 <= box.y0
 
 
+@_needs_glyph_api
 def test_texts_that_a_changed_margin_moves_come_from_the_cache(monkeypatch):
     view = views.LoopView(dpi=72)
     # y tick labels 0.00 ... 1.25 for the first, -0.5 ... 2.0 for the second (overshoot)
