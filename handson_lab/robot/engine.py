@@ -75,9 +75,9 @@ class _Layout:
     rounded and auto-zeroed in place) and the friction's sign (clipped in place); the inputs of
     a sample are computed from the state before the update (the encoder count, the command, the
     applied, saturated, voltage) or copied in from precomputed arrays (the reference, the next
-    sample's sensor noise, the disturbance, the environment's inputs). The signal chain's rows (the filtered
-    and held reading, the capture unit's velocity) are state rows that the matrix carries
-    over and the per-sample steps overwrite when the chain says so.
+    sample's sensor noise, the disturbance, the environment's inputs). The signal chain's rows
+    (the filtered and held reading, the capture unit's velocity) are state rows that the
+    matrix carries over and the per-sample steps overwrite when the chain says so.
     """
 
     n_plant: int          # plant states
