@@ -142,10 +142,19 @@ def fit_sine(t, y, *, frequency_hint: float | None = None,
         r = pv[0] * np.sin(pv[1] * tc + pv[2]) - y
         return r + pv[3] if with_offset else r
 
+    def jac(pv):                 # exact derivatives: no finite-difference evaluations
+        phase = pv[1] * tc + pv[2]
+        cos = pv[0] * np.cos(phase)
+        d = np.empty((tc.size, len(pv)))
+        d[:, 0], d[:, 1], d[:, 2] = np.sin(phase), tc * cos, cos
+        if with_offset:
+            d[:, 3] = 1.0
+        return d
+
     import scipy.optimize        # imported here to keep `import handson_lab.measure` light
 
-    sol = scipy.optimize.least_squares(resid, p0, method="lm", xtol=1e-12, ftol=1e-12,
-                                       gtol=1e-12, max_nfev=2000)
+    sol = scipy.optimize.least_squares(resid, p0, jac=jac, method="lm", xtol=1e-12,
+                                       ftol=1e-12, gtol=1e-12, max_nfev=2000)
     a, w, c = sol.x[:3]
     off = float(sol.x[3]) if with_offset else 0.0
     if a < 0:                                  # same curve, positive amplitude
