@@ -5,23 +5,15 @@ fitted gains. Every chain element (Hall counts, auto-zero, force filter, 1 kHz h
 capture unit, enable) and every non-ideality the preset robot has on (saturation, computation
 delay, both quantizations, friction, sensor noise: the same draws fed to both) is in both."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from handson_lab.experiments import force_bandwidth_sweep
 from handson_lab.presets import preset
 from handson_lab.robot import simulate
+from repo_scripts import load_script
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("control_chain",
-                                               REPO / "benchmarks" / "control_chain.py")
-cc = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("control_chain", cc)
-_spec.loader.exec_module(cc)
+cc = load_script("benchmarks/control_chain.py")
 
 FREQS = (2.0, 9.0)          # Hz: below the peak and near the -3 dB edge
 AMPLITUDE = 1.0             # N, the small-force sweep (LAUNCH.m's first)

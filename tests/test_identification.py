@@ -1,21 +1,13 @@
 """The identified robot (device.IDENTIFIED_DEVICE) against the real robot's two force sweeps:
 issue 9's targets per log, computed the way tools/identify_robot.py reports them."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
 from handson_lab.matlog import sample_logs
 from handson_lab.measure import SweepResult
+from repo_scripts import load_script
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("identify_robot",
-                                               REPO / "tools" / "identify_robot.py")
-ir = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("identify_robot", ir)
-_spec.loader.exec_module(ir)
+ir = load_script("tools/identify_robot.py")
 
 
 @pytest.fixture(scope="module")

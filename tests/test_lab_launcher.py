@@ -1,16 +1,14 @@
 """`make lab`'s launcher (tools/lab.py) and the course's Jupyter settings (jupyter-config/)."""
 
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("course_lab", REPO / "tools" / "lab.py")
-lab = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(lab)
+from repo_scripts import REPO, load_script
+
+lab = load_script("tools/lab.py", "course_lab")
 
 
 @pytest.mark.parametrize("env, platform, expected", [
