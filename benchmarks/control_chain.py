@@ -21,9 +21,8 @@ One sample ``k`` (time ``k*ts``), in the order the firmware runs it:
 4. capture unit: when the count changes, the time of the last edge crossed is interpolated
    between samples ``k-1`` and ``k`` (the continuous angle crosses the count boundary
    linearly); the pulley velocity is the count change over the time since the previous edge,
-   held until the next edge (if two counts pass in one sample, 4 N sweeps near full speed: the
-   average over both; the engine agrees going up, and going down times the *first* edge, a
-   difference the 1 N comparison never meets);
+   held until the next edge (if two counts pass in one sample, as in 4 N sweeps near full
+   speed: the average over both, up or down; ``test_two_counts_in_one_sample_at_4_n``);
 5. controller: force P 6.5 (rad/s)/N on the held force into velocity P 1.2 V/(rad/s) on the
    pulley velocity (``preset("module6")``); zero before 0.2 s (the enable step);
 6. amplifier: the command clipped to +-v_max; with the computation delay, applied from ``k+1``;
