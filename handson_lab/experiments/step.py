@@ -223,7 +223,6 @@ def _chain_of(robot: Robot):
     return robot.chain if getattr(getattr(robot, "chain", None), "active", False) else None
 
 
-
 # -- the oscillation criterion on the virtual robot ------------------------------------------
 #: The verdicts a step test or a gain search can run on: the voltage ripple
 #: (:func:`~handson_lab.measure.classify_run`) or an oscillation of the physical output.
