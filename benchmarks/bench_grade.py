@@ -6,7 +6,8 @@ worker, a kernel in its sandbox, the comparison); and at most 1.2 × (30 × one 
 the notebook) / 2, one headless run being the key command's run of the same notebook
 (``cli.build_key``: nbclient, kernel start included), as ``bench_notebooks.py`` measures it.
 And the sandbox (bubblewrap) costs at most 1 s a submission: one submission graded alone in a
-sandbox against without one (``confine=False``), best of ``--repeat`` each. The submissions are
+sandbox against without one (``confine=False``), in turns, ``--repeat`` pairs (the ideal uses the
+best sandboxed run, the cost the median of the pairs' differences). The submissions are
 copies of the solution notebook (each must get full marks), graded by
 ``handson_lab.grading.grade`` as ``handson-lab grade`` does.
 
@@ -22,6 +23,7 @@ import time
 from pathlib import Path
 
 import nbformat
+import numpy as np
 
 from handson_lab import answers, grading, student
 from handson_lab.cli import build_key
@@ -58,7 +60,7 @@ def main(argv=None):
     parser.add_argument("--notebook", type=Path, default=ROOT / "notebooks" /
                         "01_motion_control.ipynb")
     parser.add_argument("--repeat", type=int, default=3,
-                        help="single runs with and without the sandbox, best of")
+                        help="pairs of single runs, with and without the sandbox")
     parser.add_argument("--fixture", action="store_true",
                         help="use tests/fixtures/fixture_motor.ipynb (filled-in student edition)")
     args = parser.parse_args(argv)
@@ -84,8 +86,12 @@ def main(argv=None):
                                 jobs=jobs, data_dir=ROOT / "data", confine=confine)
             return time.perf_counter() - t, got
 
-        alone = {c: min(timed(subs[:1], 1, c)[0] for _ in range(args.repeat))
-                 for c in (True, False)}
+        # With and without the sandbox in turns, so that a change of the machine's load
+        # during the runs falls on both alike; the cost is the median of the paired differences.
+        pairs = [(timed(subs[:1], 1, True)[0], timed(subs[:1], 1, False)[0])
+                 for _ in range(args.repeat)]
+        alone = {True: min(p[0] for p in pairs), False: min(p[1] for p in pairs)}
+        cost = float(np.median([p[0] - p[1] for p in pairs]))
         wall, reports = timed(subs, args.jobs)
     full = sum(r.points == r.out_of > 0 for r in reports)
     for r in reports:
@@ -103,8 +109,9 @@ def main(argv=None):
     print(f"one submission graded alone in its sandbox: {alone[True]:.1f} s; ideal "
           f"{args.n} x {alone[True]:.1f} s / {args.jobs} = {ideal:.1f} s: measured / ideal = "
           f"{wall / ideal:.2f} (bar 1.2)")
-    print(f"without the sandbox: {alone[False]:.1f} s; the sandbox costs "
-          f"{alone[True] - alone[False]:+.2f} s a submission (bar 1 s; best of {args.repeat})")
+    print(f"without the sandbox: {alone[False]:.1f} s; the sandbox costs {cost:+.2f} s a "
+          f"submission (bar 1 s; median of {args.repeat} paired runs, with and without in "
+          f"turns; differences " + ", ".join(f"{a - b:+.1f}" for a, b in pairs) + " s)")
     print(f"making one sandbox (bwrap running /bin/true in it): {_bwrap_start() * 1e3:.0f} ms")
     return 0 if full == args.n else 1
 
