@@ -11,6 +11,11 @@ stability limit, then 6 clicks of the boxes.
 """
 
 import os
+
+# The kernels of `make lab` (tools/lab.py) and of the hub run on one OpenBLAS thread: its helper
+# threads would otherwise spin beside every small matrix product and double the CPU time.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import statistics
 import time
 

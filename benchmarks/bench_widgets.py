@@ -9,8 +9,13 @@
    a 16 x 16 grid, chattering corners included.
 """
 
-import math
 import os
+
+# The kernels of `make lab` (tools/lab.py) and of the hub run on one OpenBLAS thread: its helper
+# threads would otherwise spin beside every small matrix product and double the CPU time.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import math
 import statistics
 import time
 

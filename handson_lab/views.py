@@ -199,6 +199,91 @@ def _png(rgba: np.ndarray) -> bytes:
             + chunk(b"IDAT", zlib.compress(rows.tobytes(), 1)) + chunk(b"IEND", b""))
 
 
+def _envelope(t: np.ndarray, y: np.ndarray, columns: int = 600):
+    """``(t, y)`` thinned to each of ``columns`` spans' first sample, minimum and maximum in
+    time order: at a panel's width a line drawn through them covers the same pixels as one
+    through every sample (a 2 s run at 10 kHz has 20,000), in a fraction of the drawing time."""
+    n = t.size
+    per = n // columns
+    if per < 4:
+        return t, y
+    m = per * columns
+    spans = y[:m].reshape(columns, per)
+    lo, hi = spans.argmin(axis=1), spans.argmax(axis=1)
+    base = np.arange(columns) * per
+    idx = np.sort(np.concatenate([base, base + np.minimum(lo, hi), base + np.maximum(lo, hi),
+                                  np.arange(m, n)]))
+    idx = idx[np.concatenate([[True], np.diff(idx) > 0])]
+    return t[idx], y[idx]
+
+
+class _Blit:
+    """A figure redrawn in part: everything but what changes is drawn once and kept as an
+    image, and each render puts back that image and draws only what changes on it.
+
+    ``changing`` holds whole axes (their limits, ticks and every artist move) and single
+    artists of otherwise fixed axes; an artist is drawn again with every artist of its axes
+    stacked above it (spines, texts, the legend), so the image is the one a full draw makes.
+    The kept image is made again whenever the dpi, the figure's size, an axes' place or a
+    fixed axes' limits change.
+    """
+
+    def __init__(self, fig: Figure, changing):
+        self.fig, self.changing = fig, list(changing)
+        self._key, self._background = None, None
+        self._over = []
+        for a in self.changing:
+            ax = getattr(a, "axes", None)
+            if ax is not None and ax is not a:
+                children = ax.get_children()
+                # above it: a higher zorder, or the same and drawn later (matplotlib's order)
+                self._over += [c for k, c in enumerate(children) if c is not ax.patch and (
+                    c.get_zorder() > a.get_zorder() or c.get_zorder() == a.get_zorder()
+                    and k > children.index(a))]
+        self._over.sort(key=lambda c: c.get_zorder())
+
+    def rgba(self) -> np.ndarray:
+        """The figure's pixels (rows x columns x RGBA, uint8) at its own dpi."""
+        fig = self.fig
+        canvas = fig.canvas if isinstance(fig.canvas, _PanelCanvas) else _PanelCanvas(fig)
+        fixed = [ax for ax in fig.axes if ax not in self.changing]
+        key = (fig.dpi, tuple(fig.bbox.bounds),
+               tuple(tuple(ax.get_position().bounds) for ax in fig.axes),
+               tuple(ax.get_xlim() + ax.get_ylim() for ax in fixed))
+        hidden = self.changing + self._over
+        if key != self._key:
+            # animated artists are left out of a draw; only for this one (a savefig of the
+            # figure must still show them)
+            for a in hidden:
+                a.set_animated(True)
+            try:
+                canvas.draw()
+            finally:
+                for a in hidden:
+                    a.set_animated(False)
+            self._background, self._key = canvas.copy_from_bbox(fig.bbox), key
+        else:
+            canvas.restore_region(self._background)
+        renderer = canvas.get_renderer()
+        for a in hidden:
+            a.draw(renderer)
+        return np.asarray(renderer.buffer_rgba())
+
+    def png(self) -> bytes:
+        """The figure as PNG bytes (see :func:`_png`)."""
+        return _png(self.rgba())
+
+
+def _round_limits(lo: float, hi: float) -> tuple[float, float]:
+    """Limits a little outside ``lo``..``hi`` (5 % below, 10 % above), rounded outwards to a
+    twentieth of a power of ten of the span: successive redraws then mostly share limits, and
+    their tick labels sit where the panels' renderer has drawn them before."""
+    span = (hi - lo) or 1.0
+    step = 10.0 ** math.floor(math.log10(span)) / 20
+    return (math.floor((lo - 0.05 * span) / step) * step,
+            math.ceil((hi + 0.1 * span) / step) * step)
+
+
 def _title(ax):
     """A title as plain text at a fixed place: ``set_title`` would re-measure every tick label
     on each redraw to dodge them, a large part of a slider's redraw time."""
@@ -495,6 +580,15 @@ class TraceView(_RowView):
         self.ax_v.legend(loc="lower right", bbox_to_anchor=(1.0, 0.1), fontsize=8)
         self._layout = _RowLayout(self.fig, (self.ax_y, self.ax_v), (self.title_y,))
         self._layout.fit()
+        # On a redraw the response's axes change whole; of the voltage's only its curve.
+        self._blit = _Blit(self.fig, [self.ax_y, self.v_line])
+
+    def png(self, dpi: float) -> bytes:
+        """The figure as PNG bytes at ``dpi``, only what changed since the last one drawn
+        again (laid out for ``dpi`` first if it was not)."""
+        if self.fig.dpi != dpi:
+            self.set_dpi(dpi)
+        return self._blit.png()
 
     def update(self, result, label: str = "") -> Figure:
         """Show trial 0 of ``result``; returns the figure."""
@@ -502,15 +596,14 @@ class TraceView(_RowView):
         u = result.trace.command[0]
         m, verdict = result.metrics[0], result.verdicts[0]
         target = result.target
-        self.y_line.set_data(t, y)
-        self.v_line.set_data(t, u)
+        self.y_line.set_data(*_envelope(t, y))
+        self.v_line.set_data(*_envelope(t, u))
         self.target_line.set_ydata([target, target])
         for line, sign in zip(self.band, (1, -1)):
             line.set_ydata([target + sign * m.band] * 2)
         self.ax_y.set_xlim(t[0], t[-1])
-        lo, hi = min(0.0, float(np.min(y))), max(float(np.max(y)), target)
-        span = (hi - lo) or 1.0
-        self.ax_y.set_ylim(lo - 0.05 * span, hi + 0.1 * span)
+        self.ax_y.set_ylim(*_round_limits(min(0.0, float(np.min(y))),
+                                          max(float(np.max(y)), target)))
         if verdict.unstable:
             self.warn.set_text(verdict.status)
             self.title_y.set_text(f"{label}\n{verdict.status} from t = "

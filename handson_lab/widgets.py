@@ -374,7 +374,10 @@ class GainPanel:
         if isinstance(figs, control.LTI) and self._view is None:
             self._view = LoopView(ylabel=self.ylabel, gain_scale=self.gain_scale, dpi=self.dpi)
         if self._view is not None:
-            self.pngs = [render_png(self._view.update(figs, self._label()), self.dpi)]
+            fig = self._view.update(figs, self._label())
+            # a view that redraws only what changed renders itself
+            self.pngs = [self._view.png(self.dpi) if hasattr(self._view, "png")
+                         else render_png(fig, self.dpi)]
         else:
             figs = [figs] if isinstance(figs, Figure) else list(figs)
             try:

@@ -1,3 +1,4 @@
+import io
 import math
 import re
 from types import SimpleNamespace
@@ -8,8 +9,9 @@ import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import same_color
 from matplotlib.figure import Figure
+from PIL import Image
 
-from handson_lab import analysis, measure, plots, style, views
+from handson_lab import analysis, measure, plots, style, views, widgets
 from handson_lab.style import REF_COLOR
 
 
@@ -250,6 +252,31 @@ def test_trace_view_shows_a_robot_step_and_says_when_it_chatters():
     view.update(r.trial(1), "too much gain")
     assert view.warn.get_text() == r.verdicts[1].status != "stable"
     assert "±24 V supply limit" in _legend_texts(view.ax_v)
+
+
+def test_trace_view_redrawn_in_part_is_the_image_of_a_full_draw():
+    r = _robot_steps()
+    view = views.TraceView()
+    for k in (0, 1, 0, 1):  # stable, chattering (its warning, other limits), and back
+        view.update(r.trial(k), f"trial {k}")
+        part = np.asarray(Image.open(io.BytesIO(view.png(72))).convert("RGBA"))
+        full = np.asarray(Image.open(io.BytesIO(widgets.render_png(view.fig, 72)))
+                          .convert("RGBA"))
+        np.testing.assert_array_equal(part, full)
+
+
+def test_a_long_trace_is_thinned_to_its_spans_extremes():
+    rng = np.random.default_rng(1)
+    t = np.arange(20_011) * 1e-4
+    y = np.cumsum(rng.normal(size=t.size))
+    tt, yy = views._envelope(t, y, columns=500)
+    assert tt.size < 4 * 500 + 40 and np.all(np.diff(tt) > 0)
+    assert tt[0] == t[0] and tt[-1] == t[-1]
+    per = t.size // 500
+    for k in range(500):  # each span's lowest and highest sample are kept
+        span = slice(k * per, (k + 1) * per)
+        inside = (tt >= t[span][0]) & (tt <= t[span][-1])
+        assert yy[inside].min() == y[span].min() and yy[inside].max() == y[span].max()
 
 
 # --- formatting --------------------------------------------------------------------------------

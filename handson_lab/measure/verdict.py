@@ -353,10 +353,15 @@ def _window_tones(y: np.ndarray, n: int, j_lo: int, dt: float, threshold: float,
             out[i] = (j_lo / (n * dt), 0.0, 0.0)
             continue
         k = k[np.argsort(a[k])[::-1][:_CANDIDATES]]
-        tones = [(float(kk) / (_PAD * n * dt), float(a[kk]), _tonality(power[i], kk / _PAD,
-                                                                        float(a[kk])))
-                 for kk in k]
-        out[i] = next((c for c in tones if c[1] >= threshold and c[2] >= tonality), tones[0])
+
+        def tone(kk):
+            return (float(kk) / (_PAD * n * dt), float(a[kk]),
+                    _tonality(power[i], kk / _PAD, float(a[kk])))
+
+        # brightest first: the first tonal one above the threshold, else the brightest (a
+        # tonality is worth computing only above the threshold, where the candidates begin)
+        out[i] = next((c for c in map(tone, k[a[k] >= threshold]) if c[2] >= tonality),
+                      None) or tone(k[0])
     return out[:, 0], out[:, 1], out[:, 2]
 
 
