@@ -1,11 +1,12 @@
-"""Slider latency in the browser: key press to the new image in the page, per slider.
+"""Latency in the browser: key press to the new image in the page, per slider and checkbox.
 
 JupyterLab runs each notebook in headless Chromium, driven by the browser tests' harness
 (``tests_browser/harness.py``). For every slider of every gain panel: 2 warm-up presses, then
-25 timed arrow-key presses (rightwards, turning back at the end of the range), each timed in the
-page from the keydown event to the moment every image of the panel has been replaced, loaded
-and is about to be painted (the next animation frame), kernel round trip and PNG rendering
-included. The panel settles between presses. Goal: median <= 100 ms, max <= 150 ms per slider.
+25 timed arrow-key presses (rightwards, turning back at the end of the range); for every
+checkbox, 2 warm-up presses and 10 timed presses of the space bar. Each is timed in the page
+from the keydown event to the moment every image of the panel has been replaced, loaded and is
+about to be painted (the next animation frame), kernel round trip and PNG rendering included.
+The panel settles between presses. Goal: median <= 100 ms, max <= 150 ms per control.
 
 Prints the figures; asserts nothing. Without Chromium it says so and stops.
 """
@@ -21,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests_browser"))
 import harness  # noqa: E402
 
 WARMUP, MOVES = 2, 25
+CHECKBOX_PRESSES = 10  # an even number: each box ends as it began
 GOAL_MEDIAN_MS, GOAL_MAX_MS = 100.0, 150.0
 
 
@@ -37,6 +39,24 @@ def slider_latencies(session, cell, k, moves=MOVES, warmup=WARMUP):
         ms = session.timed_press(cell, k, direction)
         if ms is None:
             raise harness.HarnessError(f"no new image after a key press on slider {k} of the "
+                                       f"panel in cell {cell}")
+        if warmup:
+            warmup -= 1
+        else:
+            times.append(ms)
+            splits.append(session.last_split)
+    return times, splits
+
+
+def checkbox_latencies(session, cell, k, presses=CHECKBOX_PRESSES, warmup=WARMUP):
+    """Space bar on checkbox ``k``, back and forth: each press switches its block."""
+    times, splits = [], []
+    while len(times) < presses:
+        session.settle(cell)
+        time.sleep(0.1)
+        ms = session.timed_press(cell, k, " ", checkbox=True)
+        if ms is None:
+            raise harness.HarnessError(f"no new image after a press on checkbox {k} of the "
                                        f"panel in cell {cell}")
         if warmup:
             warmup -= 1
@@ -69,14 +89,20 @@ def main():
                              if errors else ""), flush=True)
                 for n, cell in enumerate(panels, 1):
                     session.panel_root(cell).scroll_into_view_if_needed()
-                    for k, label in enumerate(session.slider_labels(cell)):
-                        t, splits = slider_latencies(session, cell, k)
+                    controls = ([(k, label, False) for k, label in
+                                 enumerate(session.slider_labels(cell))]
+                                + [(k, f"[{label.strip()}]", True) for k, label in
+                                   enumerate(session.checkbox_labels(cell))])
+                    for k, label, box in controls:
+                        t, splits = (checkbox_latencies if box else slider_latencies)(
+                            session, cell, k)
                         med, mx = statistics.median(t), max(t)
                         trip = statistics.median(a for a, _ in splits)
                         paint = statistics.median(b for _, b in splits)
                         ok = med <= GOAL_MEDIAN_MS and mx <= GOAL_MAX_MS
                         rows.append((nb.stem, n, label, med, mx, ok))
-                        print(f"{nb.stem} panel {n} (cell {cell}) slider {label}: {len(t)} key "
+                        print(f"{nb.stem} panel {n} (cell {cell}) "
+                              f"{'checkbox' if box else 'slider'} {label}: {len(t)} key "
                               f"presses, key press to new image: median {med:.0f} ms, "
                               f"90th percentile {statistics.quantiles(t, n=10)[-1]:.0f} ms, "
                               f"max {mx:.0f} ms (goal: median <= {GOAL_MEDIAN_MS:.0f} ms, "
@@ -88,7 +114,8 @@ def main():
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     if rows:
         missed = [r for r in rows if not r[5]]
-        print(f"browser latency: {len(rows) - len(missed)} of {len(rows)} sliders meet the goal"
+        print(f"browser latency: {len(rows) - len(missed)} of {len(rows)} sliders and "
+              f"checkboxes meet the goal"
               + ("" if not missed else "; missed: " + ", ".join(f"{r[0]} panel {r[1]} {r[2]}"
                                                                  for r in missed)))
 

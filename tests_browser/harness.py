@@ -714,14 +714,21 @@ class NotebookSession:
         self.page.mouse.move(x + dx, y, steps=4)
         self.page.mouse.up()
 
+    def checkbox_labels(self, cell_index: int) -> list[str]:
+        return self.panel_root(cell_index).locator(".widget-checkbox").all_inner_texts()
+
+    def _checkbox(self, cell_index: int, k: int):
+        return self.panel_root(cell_index).locator(".widget-checkbox input").nth(k)
+
     def timed_press(self, cell_index: int, k: int, key: str,
-                    timeout: float = MOVE_TIMEOUT_S) -> float | None:
-        """Milliseconds from the key press to the panel's new image in the page; None if none.
+                    timeout: float = MOVE_TIMEOUT_S, checkbox: bool = False) -> float | None:
+        """Milliseconds from the key press on slider ``k`` (or checkbox ``k``: press " ") to
+        the panel's new image in the page; None if none.
 
         ``self.last_split`` keeps the part until the new image's bytes reached the page (kernel
         round trip: the message, the redraw, the PNG back) and the rest (decode and paint)."""
         panel = self.panel_root(cell_index).element_handle()
-        self._handle(cell_index, k).focus()
+        (self._checkbox if checkbox else self._handle)(cell_index, k).focus()
         self.page.evaluate(_ARM_LATENCY_JS, panel)
         self.page.keyboard.press(key)
         try:
