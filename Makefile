@@ -104,7 +104,7 @@ test-latest:
 	rm -rf .venv-latest
 	$(PYTHON) -m venv .venv-latest
 	.venv-latest/bin/python -m pip install --quiet --upgrade pip
-	.venv-latest/bin/python -m pip install --quiet --upgrade -e '.[test,lab,hub]'
+	.venv-latest/bin/python -m pip install --quiet --upgrade -e '.[test,lab,browser,hub]'
 	.venv-latest/bin/python -m pip freeze --exclude-editable > .venv-latest/versions.txt
 	.venv-latest/bin/python -m pytest -n 2 -p no:cacheprovider tests \
 	  --deselect tests/test_hub.py::test_a_class_on_the_hub
