@@ -67,6 +67,42 @@ def test_fit_sine_is_the_least_squares_optimum():
         assert fft_start.amplitude == pytest.approx(a_ref, rel=1e-7)
 
 
+def test_the_batched_fits_equal_minpacks_levenberg_marquardt_one_trial_at_a_time():
+    # bode_gains fits every trial at once; scipy's least_squares(method="lm") (MINPACK's lmder)
+    # from the same start, one trial at a time and to its tightest tolerances, finds the same
+    # minimum: the parameters to the valley's flatness, the cost to its rounding
+    rng = np.random.default_rng(4)
+    spt, freqs = 200, (0.5, 3.0, 7.5, 12.0)
+    t_all = 0.02 * np.arange(spt * len(freqs))
+    y_all = np.concatenate([
+        -1.5 + 0.7 * np.sin(2 * np.pi * f * 1.01 * t + 0.3 * i) + 0.1 * np.sin(6 * np.pi * f * t)
+        + 0.05 * rng.normal(size=spt)
+        for i, (f, t) in enumerate(zip(freqs, t_all.reshape(len(freqs), spt)))])
+    for with_offset in (False, True):
+        _, fits = bode_gains(t_all, y_all, 1.0, -1.5, n_trials=len(freqs), frequencies=freqs,
+                             with_offset=with_offset)
+        for i, (f, fit) in enumerate(zip(freqs, fits)):
+            t = t_all[i * spt + 50:(i + 1) * spt]
+            y = y_all[i * spt + 50:(i + 1) * spt] + 1.5
+            tc = t - t.mean()
+            X = np.column_stack([np.sin(2 * np.pi * f * tc), np.cos(2 * np.pi * f * tc)]
+                                + ([np.ones_like(tc)] if with_offset else []))
+            c, *_ = np.linalg.lstsq(X, y, rcond=None)
+            start = [np.hypot(c[0], c[1]), 2 * np.pi * f, np.arctan2(c[1], c[0])] + \
+                ([c[2]] if with_offset else [])
+
+            def resid(p):
+                return p[0] * np.sin(p[1] * tc + p[2]) - y + (p[3] if with_offset else 0.0)
+
+            sol = scipy.optimize.least_squares(resid, start, method="lm", xtol=1e-15,
+                                               ftol=1e-15, gtol=1e-15, max_nfev=5000)
+            assert abs(sol.x[0]) == pytest.approx(fit.amplitude, rel=1e-8)
+            assert abs(sol.x[1]) == pytest.approx(fit.omega, rel=1e-8)
+            assert np.sqrt(np.mean(sol.fun ** 2)) == pytest.approx(fit.rms_residual, rel=1e-9)
+            if with_offset:
+                assert sol.x[3] == pytest.approx(fit.offset, abs=1e-8)
+
+
 def test_fit_without_offset_differs_from_fit_with_offset():
     t = 1.0 + 0.02 * np.arange(150)           # 1.5 cycles at 0.5 Hz: the offset leaks in
     y = np.sin(2 * np.pi * 0.5 * t) + 0.5

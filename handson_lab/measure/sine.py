@@ -77,13 +77,92 @@ def _fft_frequency(t: np.ndarray, y: np.ndarray) -> float:
     return 2.0 * math.pi * k / (n * dt)
 
 
-def _linear_fit(tc, y, omega, with_offset):
-    cols = [np.sin(omega * tc), np.cos(omega * tc)]
+def _fit_sines(t: np.ndarray, y: np.ndarray, w0: np.ndarray, with_offset: bool) -> list[SineFit]:
+    """The least-squares fits of ``a*sin(w*t + c) (+ d)`` to each row of ``t``, ``y`` (trials,
+    samples), from the start frequencies ``w0`` (rad/s, one a trial): every trial at once.
+
+    Each trial starts from the amplitude and phase (and offset) of the linear fit at its
+    ``w0`` and runs Levenberg-Marquardt (Marquardt's scaling, exact derivatives) until its step
+    is at the rounding of its parameters: the minimum that MINPACK's ``lmder``
+    (``scipy.optimize.least_squares(method="lm")``) finds one trial at a time
+    (``tests/test_experiments.py`` holds them together). Batched, a sweep's 24 fits are one
+    array operation per iteration: about a fifth of the time of 24 calls of ``least_squares``.
+    """
+    T, n = y.shape
+    m = 4 if with_offset else 3
+    t0 = t.mean(axis=1)
+    tc = t - t0[:, None]                     # centred: better conditioned, the same minimizer
+    phase = w0[:, None] * tc
+    cols = [np.sin(phase), np.cos(phase)] + ([np.ones_like(tc)] if with_offset else [])
+    X = np.stack(cols, axis=2)                                      # (T, n, 2 or 3)
+    coef = np.linalg.solve(np.einsum("tni,tnj->tij", X, X),
+                           np.einsum("tni,tn->ti", X, y)[:, :, None])[:, :, 0]
+    p = np.empty((T, m))
+    p[:, 0] = np.hypot(coef[:, 0], coef[:, 1])
+    p[:, 1] = w0
+    p[:, 2] = np.arctan2(coef[:, 1], coef[:, 0])
     if with_offset:
-        cols.append(np.ones_like(tc))
-    X = np.column_stack(cols)
-    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
-    return coef
+        p[:, 3] = coef[:, 2]
+
+    def residual(pv, tcv, yv):
+        r = pv[:, 0:1] * np.sin(pv[:, 1:2] * tcv + pv[:, 2:3]) - yv
+        return r + pv[:, 3:4] if with_offset else r
+
+    r = residual(p, tc, y)
+    cost = np.einsum("tn,tn->t", r, r)
+    damping = np.full(T, 1e-3)
+    active = p[:, 0] > 0.0                   # no sine at all in the data: nothing to fit
+    J = np.empty((T, n, m))
+    if with_offset:
+        J[:, :, 3] = 1.0
+    for _ in range(100):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        pa, tca = p[idx], tc[idx]
+        ph = pa[:, 1:2] * tca + pa[:, 2:3]
+        Ja = J[:idx.size]
+        np.sin(ph, out=Ja[:, :, 0])
+        np.multiply(pa[:, 0:1], np.cos(ph), out=Ja[:, :, 2])
+        np.multiply(tca, Ja[:, :, 2], out=Ja[:, :, 1])
+        JT = Ja.transpose(0, 2, 1)
+        H = JT @ Ja                                                 # (trials, m, m)
+        g = JT @ r[idx][:, :, None]
+        diag = np.einsum("tii->ti", H)
+        scaled = H.copy()
+        np.einsum("tii->ti", scaled)[:] += damping[idx, None] * diag
+        step = -np.linalg.solve(scaled, g)[:, :, 0]
+        pn = pa + step
+        rn = residual(pn, tca, y[idx])
+        cn = np.einsum("tn,tn->t", rn, rn)
+        better = cn < cost[idx]
+        ok = idx[better]
+        p[ok], r[ok], cost[ok] = pn[better], rn[better], cn[better]
+        damping[ok] *= 0.1
+        damping[idx[~better]] *= 10.0
+        # done: a step at the rounding of the parameters; or a small step that no longer
+        # lowers the cost, which is then at its rounding (the valley is flat along w and c)
+        scale = np.abs(pa)                   # relative in a, w (and d on a's scale), rad in c
+        scale[:, 2] = 1.0
+        if with_offset:
+            scale[:, 3] = np.maximum(scale[:, 3], scale[:, 0])
+        rel = (np.abs(step) / scale).max(axis=1)
+        active[idx[(rel <= 1e-14) | (~better & (rel <= 1e-9)) | (damping[idx] > 1e12)]] = False
+    fits = []
+    for i in range(T):
+        a, w, c = (float(x) for x in p[i, :3])
+        off = float(p[i, 3]) if with_offset else 0.0
+        rms = float(np.sqrt(cost[i] / n))
+        if a == 0.0:
+            fits.append(SineFit(0.0, w, 0.0, off, rms))
+            continue
+        if a < 0:                                  # same curve, positive amplitude
+            a, c = -a, c + math.pi
+        if w < 0:
+            w, c = -w, math.pi - c
+        fits.append(SineFit(a, w, float((c - w * t0[i] + math.pi) % (2.0 * math.pi) - math.pi),
+                            off, rms))
+    return fits
 
 
 def _samples(t, y, name: str = "y") -> tuple[np.ndarray, np.ndarray]:
@@ -128,42 +207,7 @@ def fit_sine(t, y, *, frequency_hint: float | None = None,
         w0 = 2.0 * math.pi * positive(frequency_hint, "frequency_hint")
     else:
         w0 = _fft_frequency(t, y)
-    t0 = float(t.mean())
-    tc = t - t0
-    coef = _linear_fit(tc, y, w0, with_offset)
-    a0 = math.hypot(coef[0], coef[1])
-    if a0 == 0.0:
-        return SineFit(0.0, w0, 0.0, float(coef[2]) if with_offset else 0.0,
-                       float(np.sqrt(np.mean(y ** 2))))
-    c0 = math.atan2(coef[1], coef[0])
-    p0 = [a0, w0, c0] + ([coef[2]] if with_offset else [])
-
-    def resid(pv):
-        r = pv[0] * np.sin(pv[1] * tc + pv[2]) - y
-        return r + pv[3] if with_offset else r
-
-    def jac(pv):                 # exact derivatives: no finite-difference evaluations
-        phase = pv[1] * tc + pv[2]
-        cos = pv[0] * np.cos(phase)
-        d = np.empty((tc.size, len(pv)))
-        d[:, 0], d[:, 1], d[:, 2] = np.sin(phase), tc * cos, cos
-        if with_offset:
-            d[:, 3] = 1.0
-        return d
-
-    import scipy.optimize        # imported here to keep `import handson_lab.measure` light
-
-    sol = scipy.optimize.least_squares(resid, p0, jac=jac, method="lm", xtol=1e-12,
-                                       ftol=1e-12, gtol=1e-12, max_nfev=2000)
-    a, w, c = sol.x[:3]
-    off = float(sol.x[3]) if with_offset else 0.0
-    if a < 0:                                  # same curve, positive amplitude
-        a, c = -a, c + math.pi
-    if w < 0:
-        w, c = -w, math.pi - c
-    phase = (c - w * t0 + math.pi) % (2.0 * math.pi) - math.pi
-    rms = float(np.sqrt(np.mean(resid(sol.x) ** 2)))
-    return SineFit(float(a), float(w), float(phase), off, rms)
+    return _fit_sines(t[None, :], y[None, :], np.array([w0]), with_offset)[0]
 
 
 def bode_gains(t_all, y_all, amplitude: float, bias: float = 0.0, *, n_trials: int = 24,
@@ -220,13 +264,14 @@ def bode_gains(t_all, y_all, amplitude: float, bias: float = 0.0, *, n_trials: i
         frequencies = list(frequencies)
         if len(frequencies) != n_trials:
             raise ValueError(f"frequencies has {len(frequencies)} entries for {n_trials} trials")
-    gains = np.empty(n_trials)
-    fits = []
-    for i in range(n_trials):
-        beg = samples_per_trial * i
-        sl = slice(beg + fit_start, beg + fit_stop)
-        hint = None if frequencies is None else frequencies[i]
-        fit = fit_sine(t_all[sl], y_all[sl] - bias, frequency_hint=hint, with_offset=with_offset)
-        gains[i] = fit.amplitude / amplitude
-        fits.append(fit)
+    beg = samples_per_trial * np.arange(n_trials)[:, None] + np.arange(fit_start, fit_stop)
+    t, y = t_all[beg], y_all[beg] - bias                    # (n_trials, samples fitted)
+    if np.any(np.diff(t, axis=1) <= 0):
+        raise ValueError("t_all must be strictly increasing")
+    if frequencies is None:
+        w0 = np.array([_fft_frequency(t[i], y[i]) for i in range(n_trials)])
+    else:
+        w0 = 2.0 * math.pi * np.array([positive(f, "frequencies") for f in frequencies])
+    fits = _fit_sines(t, y, w0, with_offset)
+    gains = np.array([fit.amplitude for fit in fits]) / amplitude
     return gains, fits
