@@ -183,30 +183,40 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         offset = rng.normal(0.0, p.sigma_defl, size=(K, B))
     if ne and np.any(plant.d_deflection):
         prof = env_sig @ plant.d_deflection[2:]                 # (K,)
-        offset = prof[:, None] if offset is None else offset + prof[:, None]
+        if offset is None:
+            offset = prof[:, None]
+        else:
+            offset += prof[:, None]
     n_hold = max(chain.samples(chain.hold, ts), 1)
     n_en = chain.samples(chain.enable_at, ts)
     gate_force = chain.gated == "force"
+    held = np.arange(K)
     if n_hold > 1:                                  # the reference held like the force loop
-        ref = ref[(np.arange(K) // n_hold) * n_hold]
+        held = (held // n_hold) * n_hold
     if chain.slow_delay:                            # and, like it, one hold late
-        ref = np.concatenate([np.repeat(ref[:1], min(n_hold, K), axis=0), ref[:K - n_hold]])
-    inputs = np.zeros((B, K, 3 + ne))              # trial by trial, as the loop reads them
-    inputs[:, :, 0] = ref.T
+        held = np.concatenate([np.repeat(held[:1], min(n_hold, K)), held[:K - n_hold]])
+    fresh = n_hold > 1 or chain.slow_delay
+    if fresh:
+        ref = ref[held]
     # the force loop's output is gated in the slow task: with the delay, the fast loop gets it
     # one hold after enable_at
     n_gate = n_en + (n_hold if chain.slow_delay else 0)
     if gate_force:                                  # the force loop's reference is off, too
-        inputs[:, :n_gate, 0] = 0.0
+        ref = ref if fresh else ref.copy()          # not the caller's array
+        ref[:n_gate] = 0.0
     step = _reading_step(robot)
     if chain.hall_offset:                           # the raw counts' offset rides on the noise
-        offset = (np.zeros((K, B)) if offset is None else offset) + chain.hall_offset * step
-    if offset is not None:                          # in sensor steps, one sample ahead
-        inputs[:, :-1, 1] = offset[1:].T / step
-    if dist is not None:
-        inputs[:, :, 2] = dist.T
-    if ne:
-        inputs[:, :, 3:] = env_sig[None, :, :]
+        if offset is None:
+            offset = np.zeros((K, 1))
+        offset += chain.hall_offset * step
+    if offset is not None:                          # in sensor steps (the loop reads it one
+        offset /= step                              # sample ahead)
+    # the loop reads each input where it is, a column per trial (or one for all of them)
+    none = np.zeros((1, 1))
+    inputs = (np.ascontiguousarray(ref, dtype=float),
+              none[:0] if offset is None else offset,
+              none if dist is None else np.ascontiguousarray(dist, dtype=float),
+              np.ascontiguousarray(env_sig, dtype=float).reshape(K, ne))
 
     # -- the working vectors at the start --------------------------------------------------------
     q = robot.encoder_step
@@ -233,7 +243,7 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         # no edge yet: the first period is "forever"
         v[:, lay.edge_time] = -1e12
     if offset is not None:                          # the first sample's noise (later: the loop)
-        v[:, lay.deflection_steps] += offset[0] / step
+        v[:, lay.deflection_steps] += offset[0]
     bounds_map = robot.divergence_bounds()
     bounds = np.full(lay.n_state, np.inf)
     for s, b in bounds_map.items():
@@ -339,7 +349,7 @@ def _run_python(controller, L, v, inputs, plant_arrays, state, log, bounds, dive
                 Cm_ctrl) -> int:
     """The slower path: a Python controller called once a sample with every trial's
     measurements, between the compiled sensor and plant steps. Returns the samples run."""
-    B, K = inputs.shape[0], inputs.shape[1]
+    B, K = v.shape[0], inputs[0].shape[0]
     every_sample = bool(getattr(controller, "every_sample", False))
     meas_buf = np.empty((len(MEASUREMENTS), B))
     meas = Measurements(meas_buf)

@@ -136,8 +136,13 @@ def _sense(k, b, L, row, inputs, zero_sum, zero, ring, phase):
         else:
             s -= zero[b]
     row[L.steps] = s
-    for i in range(inputs.shape[2]):                # reference, next noise, disturbance, env
-        row[L.reference + i] = inputs[b, k, i]
+    ref, noise, dist, env = inputs                  # as given: (samples or 1, trials or 1)
+    row[L.reference] = ref[k, b if ref.shape[1] > 1 else 0]
+    row[L.noise_next] = noise[k + 1, b if noise.shape[1] > 1 else 0] \
+        if k + 1 < noise.shape[0] else 0.0         # the next sample's, in sensor steps
+    row[L.disturbance] = dist[k if dist.shape[0] > 1 else 0, b if dist.shape[1] > 1 else 0]
+    for i in range(L.n_env):
+        row[L.env0 + i] = env[k, i]
     if L.tel_lag and phase < 2:                     # the telemetry's copy: one sample old
         row[L.logged] = row[L.reading]
     if not L.plain and phase == 0:                  # the 1 kHz task: filtered, dead zone, held
@@ -276,7 +281,7 @@ def run(L, v, inputs, plant, ctrl, wall, state, log, bounds, diverged):
     cA, cBr, cBv, cC, cDr, cDv, cols = ctrl
     wk, wc, wx, wv = wall
     zero_sum, zero, ring, wall_state, xc_next, z = state
-    B, K = inputs.shape[0], inputs.shape[1]
+    B, K = v.shape[0], inputs[0].shape[0]
     for b in range(B):
         row = v[b]
         phase = logged = checked = j = 0            # k % n_hold, % log_every, % check_every
