@@ -347,13 +347,15 @@ def record_tf(key: str, system, *, unit: str, poles: bool | str = False, note: s
     they are all real. ``note`` goes to the numerator; ``kwargs`` (``exercise``, tolerances)
     to every :func:`record`. ``alternatives`` maps a reading of the handout to the transfer
     function it gives: each part (numerator, denominator, poles) that the reading changes gets
-    that reading as an accepted alternative.
+    that reading as an accepted alternative. The notebook shows one line, the transfer
+    function factored (:func:`handson_lab.style.tf_latex`), not the coefficient arrays.
 
     In the student edition the instructor-only arguments go as in :func:`record`, and a note
     given as ``poles`` becomes ``poles=True``.
     """
     num, den, pol = _tf_parts(system, poles)
     others = {reading: _tf_parts(other, poles) for reading, other in (alternatives or {}).items()}
+    show = kwargs.pop("show", True)
 
     def changed(part, value):
         return {reading: parts[part] for reading, parts in others.items()
@@ -361,13 +363,15 @@ def record_tf(key: str, system, *, unit: str, poles: bool | str = False, note: s
 
     record(f"{key}.num", num, unit=f"{unit} (coefficients, s^k)",
            note=f"{note}; denominator monic" if note else "denominator monic",
-           alternatives=changed(0, num), **kwargs)
+           alternatives=changed(0, num), show=False, **kwargs)
     record(f"{key}.den", den, unit="- (coefficients, s^k)", note="monic; highest power first",
-           alternatives=changed(1, den), **kwargs)
+           alternatives=changed(1, den), show=False, **kwargs)
     if poles:
         record(f"{key}.poles", pol, unit="rad/s",
                note=poles if isinstance(poles, str) else "highest real part first",
-               alternatives=changed(2, pol), **kwargs)
+               alternatives=changed(2, pol), show=False, **kwargs)
+    if show:
+        _show_tf(key, system, unit, note, bool(poles), len(others))
 
 
 def _tf_parts(system, poles) -> tuple:
@@ -418,6 +422,26 @@ def _show(ans: Answer) -> None:
     # the metadata marks the output as the record's, which a report leaves out
     display(Markdown(f"**`{ans.key}`** = `{_fmt(ans.value)}` {_md_text(ans.unit)}{beside}{note}"
                      f"{alts}"), metadata={"handson_lab": {"record": ans.key}})
+
+
+def _show_tf(key: str, system, unit: str, note: str, poles: bool, n_alternatives: int) -> None:
+    """One line for a transfer function :func:`record_tf` recorded: factored, not its arrays."""
+    from .style import tf_latex                      # python-control: not at import
+
+    parts = "numerator, denominator" + (" and poles" if poles else "")
+    alts = (f"; {n_alternatives} other reading{'s' if n_alternatives > 1 else ''} accepted"
+            if n_alternatives else "")
+    try:
+        from IPython import get_ipython
+        from IPython.display import Markdown, display
+    except ImportError:
+        get_ipython = None
+    if get_ipython is None or get_ipython() is None:
+        print(f"{key}: {parts} recorded ({unit}){alts}" + (f"   ({note})" if note else ""))
+        return
+    note = f" — {_md_text(note)}" if note else ""
+    display(Markdown(f"**`{key}`** = ${tf_latex(system)}$ {_md_text(unit)}{note} ({parts} "
+                     f"recorded{alts})"), metadata={"handson_lab": {"record": key}})
 
 
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*_{}\[\]<>#|$~])")

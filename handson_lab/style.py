@@ -19,7 +19,7 @@ import re
 
 from .measure.sweep import HALF_POWER_DB
 
-__all__ = ["format_quantity", "format_time", "format_frequency", "format_pole", "db_text",
+__all__ = ["format_quantity", "format_time", "format_frequency", "format_pole", "tf_latex", "db_text",
            "half_power_label", "math_symbol", "split_unit", "db_label", "gain_unit_text",
            "DEFAULT_GAIN_LABEL", "LEVEL", "INSTANT", "REF_COLOR", "MINUS", "UNSTABLE_STYLE"]
 
@@ -133,6 +133,92 @@ def format_pole(p) -> str:
     if abs(p.imag) <= 1e-9 * max(1.0, abs(p)):
         return f"{re_text} rad/s"
     return f"{re_text} ± {format_quantity(abs(p.imag))}j rad/s"
+
+
+def _latex_number(x: float, sig: int) -> str:
+    """``x`` as :func:`format_quantity` writes it, in LaTeX (``3.20\\times10^{7}``)."""
+    text = format_quantity(x, sig=sig).replace(MINUS, "-")
+    mantissa, times, power = text.partition("\N{MULTIPLICATION SIGN}10")
+    if not times:
+        return mantissa
+    digits = power.translate(str.maketrans("\N{SUPERSCRIPT MINUS}⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789"))
+    return f"{mantissa}\\times10^{{{digits}}}"
+
+
+def tf_latex(system, *, var: str = "s", sig: int = 3) -> str:
+    """A SISO transfer function in LaTeX, factored as its Bode plot reads it.
+
+    ``K s^n`` times ``(1 + s/z)`` over ``(1 + s/p)`` for each real zero and pole (``1 - s/z``
+    on the right half-plane), ``(1 + 2 zeta s/w + s^2/w^2)`` for each complex pair, with
+    ``sig`` significant figures: ``K`` is the low-frequency gain (the DC gain when ``n`` is
+    0) and each corner a frequency in rad/s, which an expanded polynomial hides. A zero and a
+    pole that read alike at ``sig`` figures cancel.
+
+    Parameters
+    ----------
+    system : python-control LTI
+        SISO, continuous.
+    var : str
+        The Laplace variable's symbol.
+    sig : int
+        Significant figures.
+
+    Returns
+    -------
+    str
+        LaTeX without the surrounding ``$``.
+
+    See Also
+    --------
+    control.TransferFunction : prints the expanded polynomials.
+
+    >>> import control
+    >>> print(tf_latex(control.tf([20.0], [1.0, 12.0, 20.0, 0.0])))
+    \\frac{1.00}{s\\,\\left(1 + \\frac{s}{2.00}\\right)\\left(1 + \\frac{s}{10.0}\\right)}
+    """
+    import numpy as np
+
+    from .analysis import tf_coefficients
+
+    num, den = tf_coefficients(system)
+
+    def factors(coeffs):
+        """(power of s at the origin, lowest non-zero coefficient, factor texts)."""
+        c = np.trim_zeros(np.asarray(coeffs, dtype=float), "b")
+        at_zero = np.asarray(coeffs).size - c.size            # roots at s = 0
+        texts = []
+        roots = np.roots(c) if c.size > 1 else np.array([])
+        for r in sorted(roots, key=abs):
+            if r.imag < -1e-12 * abs(r):
+                continue
+            w = abs(r)
+            if abs(r.imag) <= 1e-12 * w:
+                sign = "+" if r.real < 0 else "-"
+                texts.append(f"\\left(1 {sign} \\frac{{{var}}}{{{_latex_number(w, sig)}}}\\right)")
+            else:
+                zeta = -r.real / w
+                two_zeta = _latex_number(2 * zeta, sig)
+                texts.append(f"\\left(1 + {two_zeta}\\frac{{{var}}}{{{_latex_number(w, sig)}}}"
+                             f" + \\frac{{{var}^2}}{{{_latex_number(w, sig)}^2}}\\right)")
+        return at_zero, float(c[-1]), texts
+
+    n_num, low_num, top = factors(num)
+    n_den, low_den, bottom = factors(den)
+    for text in list(top):                  # a pole and a zero alike at the figures shown
+        if text in bottom:
+            top.remove(text)
+            bottom.remove(text)
+    top, bottom = "".join(top), "".join(bottom)
+    gain = _latex_number(low_num / low_den, sig)
+    power = n_num - n_den
+    origin = "" if power == 0 else (var if abs(power) == 1 else f"{var}^{{{abs(power)}}}")
+    if power > 0:
+        top = origin + (f"\\,{top}" if top else "")
+    elif power < 0:
+        bottom = origin + (f"\\,{bottom}" if bottom else "")
+    if not bottom:
+        return f"{gain}\\,{top}" if top else gain
+    return f"\\frac{{{gain}\\,{top}}}{{{bottom}}}" if top else f"\\frac{{{gain}}}{{{bottom}}}"
 
 
 def db_text(level_db: float) -> str:

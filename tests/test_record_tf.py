@@ -4,7 +4,7 @@ and poles, each compared with a hand computation."""
 import control
 import pytest
 
-from handson_lab import answers
+from handson_lab import answers, style
 
 
 @pytest.fixture(autouse=True)
@@ -51,3 +51,31 @@ def test_other_readings_are_accepted_for_the_parts_they_change():
                                              "value": [1.0, 3.0, 0.0]},)
     (alt,) = got["m1.G.poles"].alternatives
     assert alt["reading"] == "b read otherwise" and alt["value"] == pytest.approx([0.0, -3.0])
+
+
+def test_the_page_shows_the_transfer_function_factored_not_its_arrays(capsys):
+    answers.record_tf("m1.G", control.tf([2.0], [2.0, 6.0, 4.0]), unit="rad/V", poles=True)
+    out = capsys.readouterr().out
+    assert "m1.G: numerator, denominator and poles recorded (rad/V)" in out
+    assert "[" not in out                      # no coefficient array on the page
+
+
+def test_the_factored_form_reads_the_gain_and_the_corners():
+    # 23 (1 + s/0.1) / (s (1 + s/2) (1 + 2*0.2 s/50 + s^2/50^2)), expanded by hand
+    w, z = 50.0, 0.2
+    num = [23.0 / 0.1, 23.0]
+    den = control.tf([1.0 / 2, 1.0], [1.0]) * control.tf([1 / w**2, 2 * z / w, 1.0], [1.0])
+    G = control.tf(num, list(den.num_array[0, 0]) + [0.0])
+    text = style.tf_latex(G)
+    assert text.startswith("\\frac{23.0\\,\\left(1 + \\frac{s}{0.100}\\right)}{s\\,")
+    assert "\\left(1 + \\frac{s}{2.00}\\right)" in text
+    assert "\\left(1 + 0.400\\frac{s}{50.0} + \\frac{s^2}{50.0^2}\\right)" in text
+    # a zero on the right half-plane, a gain that needs a power of ten
+    assert style.tf_latex(control.tf([-3e7, 3e7], [1.0, 1.0])) == (
+        "\\frac{3.00\\times10^{7}\\,\\left(1 - \\frac{s}{1.00}\\right)}"
+        "{\\left(1 + \\frac{s}{1.00}\\right)}")
+
+
+def test_a_pole_and_a_zero_alike_at_the_figures_shown_cancel():
+    G = control.tf([1.0, 370.02], [1.0, 370.0]) * control.tf([2.0], [1.0, 0.1])
+    assert style.tf_latex(G) == "\\frac{20.0}{\\left(1 + \\frac{s}{0.100}\\right)}"
