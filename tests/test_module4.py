@@ -147,3 +147,73 @@ def test_the_pulse_slews_at_top_speed_and_a_long_pulse_settles_where_the_p_loop_
                           start=2.5, duration=3.0)
     held = (long.t > 5.0) & (long.t < 5.5)
     assert long.true_torque[held].mean() == pytest.approx(plateau, rel=0.05)
+
+
+def test_in_the_hands_band_the_backdrivable_mode_is_a_damper_twice_lh_over_kf():
+    """Under force control Z_out(0) = Lh/Kf, but only below the velocity PI's corner Ki/Kp:
+    above it the P part alone turns the pulley against the drive's damping N^2 b, and a
+    quasi-static balance (no inertia, the flexure stiff) gives
+    Z = (Lh/Kf)(1 + N^2 b/(N Km Kp/R)) over the hand's 1 to 4 Hz."""
+    k_pivot = models.pivot_stiffness(Q)
+    p = Robot(params=IDENTIFIED_DEVICE).params
+    Z = zmodels.output_impedance_ss(p, "force_control", stiffness=k_pivot, force_gain=5,
+                                    velocity_kp=15, velocity_ki=20, lever=p.Lh)
+    N = p.rg * p.rc
+    b = p.bm + p.Km / (p.Kb * p.R)
+    assert abs(analysis.response(Z, [1e-6])[0]) == pytest.approx(p.Lh / 5, rel=1e-4)
+    band = p.Lh / 5 * (1 + N**2 * b / (N * p.Km * 15 / p.R))
+    for f in (1.0, 2.0, 4.0):
+        assert abs(analysis.response(Z, [2 * np.pi * f])[0]) == pytest.approx(band, rel=0.05)
+    # the handle angle's pole at 0, cancelled by a zero there, aside
+    slowest = min(x for x in -analysis.poles(Z).real if x > 1e-6)
+    assert slowest == pytest.approx(20 / 15, rel=0.05)
+
+
+def _fundamental_and_rest(run, f):
+    """The push's fundamental amplitude (N) in the window at f Hz, and the RMS of the rest."""
+    from handson_lab.measure.impedance import phasor
+    (_, a, b), = [w for w in run.motion.windows() if w[0] == f]
+    sel = (run.trace.t >= a) & (run.trace.t < b)
+    t, x = run.trace.t[sel], run.trace.force[0, sel]
+    P = phasor(t, x, f)
+    rest = x - (P * np.exp(2j * np.pi * f * t)).real
+    return abs(P), float(np.std(rest - np.polyval(np.polyfit(t, rest, 1), t)))
+
+
+def test_the_sensors_read_under_the_truth_by_the_dead_zones_describing_function(lab):
+    """At 1 Hz, controller on, the force is a dozen Hall counts: the reading loses 2 counts at
+    every sample, and the measured |Z| over the true one is the dead zone's describing
+    function at that amplitude, 1 - (2/pi)(asin x + x sqrt(1 - x^2)), x = d/A."""
+    from handson_lab.robot import HALL_COUNT
+    device = lab[0]
+    bd = preset("module4_backdrivable")
+    robot = bd.robot(device)
+    motion = zexp.hand_motion([1.0], amplitudes=[0.09], settle=0.25)
+    run = zexp.impedance_run(robot, bd.controller, motion)
+    (true,), (meas,) = run.true.estimates, run.measured.estimates
+    counts = true.torque_amplitude / device.params.Lh / HALL_COUNT
+    x = robot.chain.dead_zone / counts
+    assert 5 < counts < 30
+    described = 1 - 2 / math.pi * (math.asin(x) + x * math.sqrt(1 - x * x))
+    assert meas.magnitude / true.magnitude == pytest.approx(described, rel=0.03)
+    # the push carries the loop's mode beside the hand's 1 Hz; the linear robot lets it die
+    fund, rest = _fundamental_and_rest(run, 1.0)
+    assert rest > 0.03 * fund
+    linear = device.replace(nonideal=Nonidealities.linear().replace(velocity_filter=False))
+    fund, rest = _fundamental_and_rest(zexp.impedance_run(linear, bd.controller, motion), 1.0)
+    assert rest < 0.01 * fund
+
+
+def test_at_200_hz_the_ripple_at_the_sensor_is_what_the_model_gives_in_counts(lab):
+    """20 V of ripple at 200 Hz reaches the sensor as less than one Hall count, as the rigid
+    model says; the drive train's mode near 500 Hz, outside it, lifts the robot's by a fifth."""
+    from handson_lab.robot import HALL_COUNT
+    device, k_pivot, _ = lab
+    p = device.params
+    G = zmodels.ripple_ss(p, stiffness=k_pivot, damping=p.bf)
+    clamped = device.replace(environment=Clamped(), nonideal=Nonidealities.linear())
+    sweep = zexp.ripple_sweep(clamped, [200.0], 20.0, duration=1.5)
+    asked = float(zexp.commanded_torque(clamped, 20.0))
+    model = abs(analysis.response(G, [2 * np.pi * 200.0])[0]) * asked / (HALL_COUNT * p.Lh)
+    robot_counts = abs(sweep.ratio_true[0]) * asked / (HALL_COUNT * p.Lh)
+    assert model < robot_counts < 1.3 * model < 1

@@ -20,6 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
 
 from ..analysis import response
+from ..measure.impedance import phasor
 from ..measure.sweep import HALF_POWER_DB
 from ..style import INSTANT, LEVEL, REF_COLOR, UNSTABLE_STYLE, format_frequency
 
@@ -301,11 +302,13 @@ def pulse_figure(run, *, window: tuple[float, float] | None = None,
 def force_angle_loops(runs: Mapping[str, object], *, frequencies=None,
                       title: str | None = None) -> Figure:
     """What a hand feels: the flexure's push back on the handle (``-T_sens/Lh``, N) against
-    the handle's angle over the last period of each frequency, one panel a frequency, every run
-    in its colour.
+    the handle's angle at each frequency, one panel a frequency, every run in its colour.
 
-    A loop's slope is the stiffness the hand meets, its area the energy one period takes from
-    the hand (a damper) or gives it.
+    Thin, the last period as simulated; bold, its fundamental over the fitted window (the
+    ellipse the impedance is read from), centred on that period. A loop's slope is the
+    stiffness the hand meets, its area the energy one period takes from the hand (a damper) or
+    gives it; what the thin curve adds is what the fundamental leaves out (a mode of the loop
+    kept ringing, a drift still settling).
 
     Parameters
     ----------
@@ -320,13 +323,18 @@ def force_angle_loops(runs: Mapping[str, object], *, frequencies=None,
     freqs = list(windows) if frequencies is None else list(frequencies)
     fig = Figure(figsize=(8.0, 3.0), layout="constrained")
     axes = fig.subplots(1, len(freqs), squeeze=False)[0]
+    turn = np.exp(1j * np.linspace(0.0, 2 * math.pi, 121))
     for ax, f in zip(axes, freqs):
-        stop = windows[f][1]
+        start, stop = windows[f]
         for k, (label, run) in enumerate(runs.items()):
             tr = run.trace
+            angle, push = 1e3 * tr.theta_h[0], -tr.force[0]
             keep = (tr.t > stop - 1.0 / f) & (tr.t <= stop)
-            ax.plot(1e3 * tr.theta_h[0, keep], -tr.force[0, keep], color=_COLORS[k], lw=1.4,
-                    label=label)
+            ax.plot(angle[keep], push[keep], color=_COLORS[k], lw=0.7, alpha=0.5)
+            fitted = (tr.t >= start) & (tr.t < stop)
+            a, b = (phasor(tr.t[fitted], x[fitted], f) for x in (angle, push))
+            ax.plot(angle[keep].mean() + (a * turn).real, push[keep].mean() + (b * turn).real,
+                    color=_COLORS[k], lw=1.6, label=label)
         ax.set_title(f"{f:g} Hz", fontsize=9)
         ax.set_xlabel("handle angle (mrad)", fontsize=8)
         ax.tick_params(labelsize=7)
