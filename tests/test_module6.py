@@ -23,7 +23,9 @@ from handson_lab.device import DEVICE
 from handson_lab.experiments import bandwidth as bwx
 from handson_lab.experiments.sweep import force_bandwidth_sweep
 from handson_lab.matlog import SAMPLE_LOGS_ENV, sample_logs
+from handson_lab.calibration import identified
 from handson_lab.measure import LAB_FREQUENCIES, SweepResult
+from handson_lab.params import TABLE1, TABLE2
 from handson_lab.presets import preset
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,6 +74,10 @@ def test_module_6_runs_without_the_real_logs(without_logs):
     pairs = records["m6.slew_bound"].value
     assert pairs[0::2] == [1.0, 2.0, 4.0]
     assert pairs[1] == pytest.approx(2 * pairs[3]) == pytest.approx(4 * pairs[5])
+    # the key reads Table 1's bm as the back-EMF's damping (B): the top speed V*Kb over N
+    top_B = DEVICE.v_max * TABLE1.Kb / (TABLE1.rg * TABLE1.rc)
+    assert pairs[1] == pytest.approx(TABLE1.kf / TABLE2.Lh * top_B / (2 * math.pi), rel=1e-9)
+    assert any("(A)" in a["reading"] for a in records["m6.slew_bound"].alternatives)
 
 
 def test_module_6_runs_with_the_real_logs(tmp_path):
@@ -181,6 +187,32 @@ def test_no_run_beats_the_triangle_ceiling(robot, runs):
         ceiling = bound.TRIANGLE_FACTOR * bound.gain(F_LAB, runs.amplitude(n))
         # 0.2 dB for the fit on a log quantized in 0.085 N steps
         assert np.max(runs[n].gains_db - 20 * np.log10(ceiling)) < 0.2, n
+
+
+def test_the_large_force_rules_out_reading_a_of_the_motor_damping(robot, runs):
+    """Table 1's bm read beside the back-EMF (A) halves the top speed: its 4/pi ceiling at
+    4 N falls to -3 dB below the 4 N bandwidth the identified robot measures, which no loop can
+    beat; read as the back-EMF's own damping (B), the ceiling lies above it. The top speeds
+    from the torque balance V*Km/R = (Km*ke/R + bm)*N*w, by hand."""
+    ke, N = 1 / TABLE1.Kb, TABLE1.rg * TABLE1.rc
+    for bm, below in ((TABLE1.bm, True), (0.0, False)):
+        top = DEVICE.v_max * TABLE1.Km / TABLE1.R / (TABLE1.Km * ke / TABLE1.R + bm) / N
+        f_max = TABLE1.kf / TABLE2.Lh * top / (2 * math.pi * 4.0)
+        ceiling_3db = 4 / math.pi * f_max * math.sqrt(2)    # (4/pi) f_max / f = 1/sqrt(2)
+        assert (ceiling_3db < runs.bandwidth("large").hz) is below, (bm, ceiling_3db)
+    # and the identified drive's own top speed lies near (B)'s, not (A)'s
+    top_B = DEVICE.v_max * TABLE1.Kb / N
+    assert bwx.slew_bound(robot.params).speed == pytest.approx(top_B, rel=0.2)
+
+
+def test_the_ridge_of_the_fit_keeps_the_speed_bound_at_3_n():
+    """Along the kf-bm ridge the two logs leave open, a stiffer flexure comes with a slower
+    drive: the speed bound (kf/Lh)*w_max moves by far less than the sweep's step at 3 N, which
+    is why the three robots of the notebook predict one 3 N bandwidth."""
+    bounds = [bwx.slew_bound(identified(ridge=k)).frequency(3.0) for k in (-1, 0, 1)]
+    kfs = [identified(ridge=k).kf for k in (-1, 0, 1)]
+    assert kfs[0] < kfs[1] < kfs[2]
+    assert max(bounds) - min(bounds) < 0.1 * STEP
 
 
 def test_the_voltage_limit_lifted_gives_every_amplitude_the_small_bandwidth(robot, runs):
