@@ -348,7 +348,7 @@ def record_tf(key: str, system, *, unit: str, poles: bool | str = False, note: s
     to every :func:`record`. ``alternatives`` maps a reading of the handout to the transfer
     function it gives: each part (numerator, denominator, poles) that the reading changes gets
     that reading as an accepted alternative. The notebook shows one line, the transfer
-    function factored (:func:`handson_lab.style.tf_latex`), not the coefficient arrays.
+    function factored (:func:`handson_lab.style.factored_latex`), not the coefficient arrays.
 
     In the student edition the instructor-only arguments go as in :func:`record`, and a note
     given as ``poles`` becomes ``poles=True``.
@@ -426,7 +426,7 @@ def _show(ans: Answer) -> None:
 
 def _show_tf(key: str, system, unit: str, note: str, poles: bool, n_alternatives: int) -> None:
     """One line for a transfer function :func:`record_tf` recorded: factored, not its arrays."""
-    from .style import tf_latex                      # python-control: not at import
+    from .style import factored_latex            # python-control: not at import
 
     parts = "numerator, denominator" + (" and poles" if poles else "")
     alts = (f"; {n_alternatives} other reading{'s' if n_alternatives > 1 else ''} accepted"
@@ -440,8 +440,8 @@ def _show_tf(key: str, system, unit: str, note: str, poles: bool, n_alternatives
         print(f"{key}: {parts} recorded ({unit}){alts}" + (f"   ({note})" if note else ""))
         return
     note = f" — {_md_text(note)}" if note else ""
-    display(Markdown(f"**`{key}`** = ${tf_latex(system)}$ {_md_text(unit)}{note} ({parts} "
-                     f"recorded{alts})"), metadata={"handson_lab": {"record": key}})
+    display(Markdown(f"**`{key}`** = ${factored_latex(system)}$ {_md_text(unit)}{note} "
+                     f"({parts} recorded{alts})"), metadata={"handson_lab": {"record": key}})
 
 
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*_{}\[\]<>#|$~])")

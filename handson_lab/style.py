@@ -19,8 +19,8 @@ import re
 
 from .measure.sweep import HALF_POWER_DB
 
-__all__ = ["format_quantity", "format_time", "format_frequency", "format_pole", "tf_latex", "db_text",
-           "half_power_label", "math_symbol", "split_unit", "db_label", "gain_unit_text",
+__all__ = ["format_quantity", "format_time", "format_frequency", "format_pole", "factored_latex",
+           "db_text", "half_power_label", "math_symbol", "split_unit", "db_label", "gain_unit_text",
            "DEFAULT_GAIN_LABEL", "LEVEL", "INSTANT", "REF_COLOR", "MINUS", "UNSTABLE_STYLE"]
 
 #: Text drawn where a system or a run is unstable, instead of a diverging curve.
@@ -145,7 +145,7 @@ def _latex_number(x: float, sig: int) -> str:
     return f"{mantissa}\\times10^{{{digits}}}"
 
 
-def tf_latex(system, *, var: str = "s", sig: int = 3) -> str:
+def factored_latex(system, *, var: str = "s", sig: int = 3) -> str:
     """A SISO transfer function in LaTeX, factored as its Bode plot reads it.
 
     ``K s^n`` times ``(1 + s/z)`` over ``(1 + s/p)`` for each real zero and pole (``1 - s/z``
@@ -170,10 +170,10 @@ def tf_latex(system, *, var: str = "s", sig: int = 3) -> str:
 
     See Also
     --------
-    control.TransferFunction : prints the expanded polynomials.
+    handson_lab.symbolic.tf_latex : the expanded polynomials, as python-control prints them.
 
     >>> import control
-    >>> print(tf_latex(control.tf([20.0], [1.0, 12.0, 20.0, 0.0])))
+    >>> print(factored_latex(control.tf([20.0], [1.0, 12.0, 20.0, 0.0])))
     \\frac{1.00}{s\\,\\left(1 + \\frac{s}{2.00}\\right)\\left(1 + \\frac{s}{10.0}\\right)}
     """
     import numpy as np

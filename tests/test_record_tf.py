@@ -66,16 +66,16 @@ def test_the_factored_form_reads_the_gain_and_the_corners():
     num = [23.0 / 0.1, 23.0]
     den = control.tf([1.0 / 2, 1.0], [1.0]) * control.tf([1 / w**2, 2 * z / w, 1.0], [1.0])
     G = control.tf(num, list(den.num_array[0, 0]) + [0.0])
-    text = style.tf_latex(G)
+    text = style.factored_latex(G)
     assert text.startswith("\\frac{23.0\\,\\left(1 + \\frac{s}{0.100}\\right)}{s\\,")
     assert "\\left(1 + \\frac{s}{2.00}\\right)" in text
     assert "\\left(1 + 0.400\\frac{s}{50.0} + \\frac{s^2}{50.0^2}\\right)" in text
     # a zero on the right half-plane, a gain that needs a power of ten
-    assert style.tf_latex(control.tf([-3e7, 3e7], [1.0, 1.0])) == (
+    assert style.factored_latex(control.tf([-3e7, 3e7], [1.0, 1.0])) == (
         "\\frac{3.00\\times10^{7}\\,\\left(1 - \\frac{s}{1.00}\\right)}"
         "{\\left(1 + \\frac{s}{1.00}\\right)}")
 
 
 def test_a_pole_and_a_zero_alike_at_the_figures_shown_cancel():
     G = control.tf([1.0, 370.02], [1.0, 370.0]) * control.tf([2.0], [1.0, 0.1])
-    assert style.tf_latex(G) == "\\frac{20.0}{\\left(1 + \\frac{s}{0.100}\\right)}"
+    assert style.factored_latex(G) == "\\frac{20.0}{\\left(1 + \\frac{s}{0.100}\\right)}"
