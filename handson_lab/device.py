@@ -105,8 +105,9 @@ _EXTRA = (
         source="chosen; with bm it sets the top speed",
         reading="0.5 mN*m is the torque of about 31 mA of motor current: the motor's own brush "
                 "and bearing friction plus the low-speed losses of the planetary gearhead and "
-                "the preloaded friction drive, kept small. The model has no stiction: inside "
-                "the creep band it is a viscous term (tau_c/omega_s), so a PD loop settles "
+                "the preloaded friction drive, kept small. This device has no stiction (stiction = "
+                "1; the identified one has): inside the creep band it is a viscous term "
+                "(tau_c/omega_s), so a PD loop settles "
                 "without a friction dead band; the steady error a student sees comes from the "
                 "encoder's counts. Lumped at the rotor rather than the gearhead node because the "
                 "rotor's inertia is 26 times the gear node's, so the explicit per-step friction "
@@ -116,7 +117,7 @@ _EXTRA = (
         source="numerical choice",
         reading="below |omega| = omega_s the friction torque grows linearly with speed "
                 "(tau_c*omega/omega_s) instead of switching sign; the band must exceed "
-                "2*tau_c*Ts/Ja = 0.8 rad/s for the per-step friction update to be stable. 5 rad/s "
+                "2*stiction*tau_c*Ts/Ja (0.8 rad/s at stiction 1) for the per-step friction update to be stable. 5 rad/s "
                 "of the motor is 0.06 rad/s at the gear output"),
     Parameter(
         "stiction", "static friction of the drive over its Coulomb friction tau_c", 1.0, "-",
