@@ -445,3 +445,18 @@ def test_two_figure_leaks_leave_a_monic_denominators_one_alone():
     nb.cells = [nbformat.v4.new_markdown_cell("a gain of 1.0, and a pole at 370 rad/s")]
     assert [(leak.key, leak.text) for leak in student.find_leaks(nb, [den])] == [
         ("m1.G.den", "370")]
+
+
+@pytest.mark.parametrize("text, leaked", [
+    ("the large force loses 24 % of its bandwidth", True),   # the key rounded to two figures
+    ("a loss of about 24.", True),
+    ("the voltage is limited to ±24 V", False),              # the supply, a given
+    ("f steps up every 4 s over 24 trials", False),          # the protocol's count
+    ("a loss of 24.5 %", True),                               # three figures: always
+    ("24.5 trials", True),                                    # not a whole number
+])
+def test_a_whole_number_before_another_unit_is_not_the_key_rounded(text, leaked):
+    key = answers.Answer(key="m6.fixture.decrease", value=24.46, unit="%", note="",
+                         exercise="lab 3")
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_markdown_cell(text)])
+    assert bool(student.find_leaks(nb, [key])) is leaked

@@ -49,14 +49,8 @@ def number_renderings(text: str):
 
     Reads ``1.34e-3``, ``1.34·10⁻³``, ``1.34 \\times 10^{-3}``, ``23,500`` and plain forms.
     """
-    for m in _NUMBER.finditer(text):
-        mant = m.group("mant")
-        exp = m.group("e1") or m.group("e2") or (m.group("e3") or "").translate(_SUPER) or "0"
-        try:
-            value = float(mant.replace(",", "")) * 10.0 ** int(exp.replace("−", "-"))
-        except (ValueError, OverflowError):
-            continue
-        yield m.group(0), value, _figures(mant)
+    for shown, value, figures, _ in _renderings_in(text):
+        yield shown, value, figures
 
 
 #: A key's unit that names (input, result) pairs: ``"[Hz, N*m*s/rad] pairs"``, ``"N, Hz"``.
@@ -95,6 +89,37 @@ def _key_numbers(answer, alternatives: bool = True) -> list[float]:
     return sorted(found)
 
 
+def _renderings_in(text: str):
+    """:func:`number_renderings`, each with the text that follows it."""
+    for m in _NUMBER.finditer(text):
+        mant = m.group("mant")
+        exp = m.group("e1") or m.group("e2") or (m.group("e3") or "").translate(_SUPER) or "0"
+        try:
+            value = float(mant.replace(",", "")) * 10.0 ** int(exp.replace("−", "-"))
+        except (ValueError, OverflowError):
+            continue
+        yield m.group(0), value, _figures(mant), text[m.end():m.end() + 24]
+
+
+_WORD = re.compile(r"^[\s\u00a0\u202f]*([A-Za-zµΩ°][\w·/*^µΩ°-]*)")
+
+
+def _counts_something_else(shown: str, after: str, key_units: set) -> bool:
+    """A whole number written before a word that is not the key's unit ("24 trials", "±24 V"
+    beside a key of 24.5 %): at two figures, a count or a given of the protocol, not the key's
+    value rounded. Only for a key with a unit: a dimensionless key ("-") is written beside any
+    word (a polynomial's coefficient 366.9 as "370 rad/s")."""
+    def bare(u: str) -> str:
+        return re.sub(r"[\s*·⋅]", "", u)
+
+    real = {bare(u) for u in key_units} - {"", "-", "1"}
+    word = _WORD.match(after)
+    if not (shown.isdigit() and real and word):
+        return False
+    w = bare(word.group(1))
+    return w not in real and not ("%" in real and w.startswith("per"))
+
+
 def find_leaks(nb, answers: Iterable, *, min_figures: int = MIN_FIGURES) -> list[Leak]:
     """The values of the *to find* keys in ``answers`` that ``nb`` shows anywhere.
 
@@ -110,6 +135,7 @@ def find_leaks(nb, answers: Iterable, *, min_figures: int = MIN_FIGURES) -> list
     # and at two figures a small whole number (a monic denominator's 1) is no value to find
     targets = {False: [(a.key, x) for a in answers for x in _key_numbers(a, alternatives=False)],
                True: [(a.key, x) for a in answers for x in _key_numbers(a)]}
+    units = {a.key: {u for u in (a.unit, a.handout_unit) if u} for a in answers}
     places = [("notebook metadata", json.dumps(nb.get("metadata", {}), ensure_ascii=False))]
     for i, cell in enumerate(nb["cells"]):
         places.append((f"cell {i} source", cell["source"]))
@@ -118,10 +144,11 @@ def find_leaks(nb, answers: Iterable, *, min_figures: int = MIN_FIGURES) -> list
             places.append((f"cell {i} outputs/metadata", json.dumps(rest, ensure_ascii=False)))
     leaks = []
     for where, text in places:
-        for shown, value, figures in number_renderings(text):
+        for shown, value, figures, after in _renderings_in(text):
             if figures < min_figures or figures > 15:
                 continue
             for key, x in targets[figures >= 3]:
-                if abs(float(f"{x:.{figures - 1}e}") - value) <= 1e-9 * value:
+                if abs(float(f"{x:.{figures - 1}e}") - value) <= 1e-9 * value and not (
+                        figures < 3 and _counts_something_else(shown, after, units[key])):
                     leaks.append(Leak(key, shown, where))
     return leaks
