@@ -118,7 +118,12 @@ test-latest:
 # from hub/package-lock.json, the student edition and its data, the students' and instructors'
 # Jupyter settings. The pack is built from a copy of its sources, so nothing (build/, *.egg-info)
 # is written into this checkout, which is then closed to everyone but its owner: it holds the
-# solutions. HANDSON_HUB_* variables say where the hub listens (hub/jupyterhub_config.py).
+# solutions. Python's bytecode is compiled at install (--compile-bytecode): the students cannot
+# write it into the prefix, and without it every server, kernel and nbgrader command of theirs
+# compiles each module it imports, every time (minutes for a kernel on a busy machine). The
+# virtual robot's engine is compiled once too (the installed one: -P keeps the checkout's off
+# sys.path), into HUB_PREFIX/numba-cache, which the hub copies into each home's numba cache. HANDSON_HUB_* variables say where the hub listens
+# (hub/jupyterhub_config.py).
 HUB_PREFIX ?= /opt/handson-sea
 HUB_PYTHON ?= /usr/bin/python3
 HUB_STAMP  := $(HUB_PREFIX)/.installed
@@ -138,10 +143,12 @@ $(HUB_STAMP): $(STAMP) hub/package-lock.json $(wildcard hub/*.py hub/jupyter-con
 	  export DEBIAN_FRONTEND=noninteractive; apt-get update && apt-get install -y nodejs npm; }
 	umask 022 && mkdir -p $(HUB_PREFIX) && rm -rf $(HUB_PREFIX)/venv && \
 	  $(HUB_PYTHON) -m venv --without-pip $(HUB_PREFIX)/venv && \
-	  $(BIN)/uv pip install --quiet --python $(HUB_BIN)/python --require-hashes --no-deps -r $(LOCK) && \
+	  $(BIN)/uv pip install --quiet --python $(HUB_BIN)/python --require-hashes --no-deps --compile-bytecode -r $(LOCK) && \
 	  src=$$(mktemp -d) && cp -r pyproject.toml README.md handson_lab $$src/ && \
-	  $(BIN)/uv pip install --quiet --python $(HUB_BIN)/python --no-deps --no-build-isolation --no-cache $$src && \
-	  rm -rf $$src && $(BIN)/uv pip check --quiet --python $(HUB_BIN)/python
+	  $(BIN)/uv pip install --quiet --python $(HUB_BIN)/python --no-deps --no-build-isolation --no-cache --compile-bytecode $$src && \
+	  rm -rf $$src && $(BIN)/uv pip check --quiet --python $(HUB_BIN)/python && \
+	  rm -rf $(HUB_PREFIX)/numba-cache && \
+	  NUMBA_CACHE_DIR=$(HUB_PREFIX)/numba-cache $(HUB_BIN)/python -P -c 'import handson_lab.robot.engine'
 	umask 022 && mkdir -p $(HUB_PREFIX)/proxy && cp hub/package.json hub/package-lock.json $(HUB_PREFIX)/proxy/ && \
 	  npm ci --prefix $(HUB_PREFIX)/proxy --omit=dev --no-audit --no-fund --loglevel=error
 	umask 022 && rm -rf $(HUB_PREFIX)/course $(HUB_PREFIX)/config && \

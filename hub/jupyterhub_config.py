@@ -159,6 +159,11 @@ def pre_spawn(spawner) -> None:
     if not instructor and name not in members(STUDENTS):
         raise RuntimeError(f"{name} is in neither {STUDENTS} nor {INSTRUCTORS}")
     give(name, PREFIX / "course", COURSE_HOME)
+    # the virtual robot's engine, compiled by make hub: numba's cache of a read-only installation
+    # is the user's ~/.cache/handson_lab (handson_lab.robot.kernel.cache_folder); without it each
+    # student's first kernel compiles it (10 s and more)
+    if (PREFIX / "numba-cache").is_dir():
+        give(name, PREFIX / "numba-cache", ".cache/handson_lab")
     config = [str(PREFIX / "config" / "common")]
     if instructor:
         from handson_lab.student import write_nbgrader_course

@@ -255,6 +255,50 @@ class Kernel:
         self.browser.api("DELETE", f"/api/kernels/{self.id}")
 
 
+def _running_in(root: Path) -> list[str]:
+    """The processes (``pid: command``) that run from ``root`` or in it: their program, their
+    arguments or their working folder there (the hub, its proxy and services)."""
+    found, inside = [], str(root) + "/"
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            where = [os.readlink(d / "cwd") + "/", os.readlink(d / "exe"), cmd]
+        except OSError:
+            continue
+        if any(inside in w for w in where):
+            found.append(f"{d.name}: {cmd.strip()[:200]}")
+    return found
+
+
+def left_behind(root: Path, users: Users, wait: float = 10) -> list[str]:
+    """What the test left outside its folder ``root`` once the hub has stopped: processes of
+    the test's users or running from ``root`` (waited for up to ``wait`` s, as the servers stop
+    their kernels), and files of the test's users in the machine's temporary folders."""
+    end = time.monotonic() + wait
+    while True:
+        running = [f"{pid}: a process of a test user" for pid in users.processes()]
+        running += _running_in(root)
+        if not running or time.monotonic() > end:
+            break
+        time.sleep(0.2)
+    uids = {pwd.getpwnam(n).pw_uid for n in users.names}
+    files = []
+    for tmp in ("/tmp", "/var/tmp", "/dev/shm"):
+        try:
+            entries = list(Path(tmp).iterdir())
+        except OSError:
+            continue
+        for p in entries:
+            try:
+                if p.lstat().st_uid in uids:
+                    files.append(f"{p}: a file of a test user")
+            except OSError:
+                pass
+    return running + files
+
+
 def remove_tree(root: Path) -> None:
     shutil.rmtree(root, ignore_errors=True)
 
