@@ -70,16 +70,16 @@ def refusal(paths, force: bool, what=None) -> str | None:
             "give --force to replace")
 
 
-def out_dir(parser, path: Path) -> Path:
-    """``--out``, made if missing; a bad path is a bad argument."""
+def out_dir(parser, path: Path, flag: str = "--out") -> Path:
+    """The output folder given as ``flag``, made if missing; a bad path is a bad argument."""
     if path.exists() and not path.is_dir():
-        parser.error(f"--out {path}: not a folder")
+        parser.error(f"{flag} {path}: not a folder")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        parser.error(f"--out {path}: cannot make the folder ({exc.strerror or exc})")
+        parser.error(f"{flag} {path}: cannot make the folder ({exc.strerror or exc})")
     if not os.access(path, os.W_OK | os.X_OK):
-        parser.error(f"--out {path}: the folder is not writable")
+        parser.error(f"{flag} {path}: the folder is not writable")
     return path
 
 

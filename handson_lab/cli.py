@@ -1,9 +1,9 @@
 """The ``handson-lab`` console command.
 
-``handson-lab key [NOTEBOOK ...] [--out DIR]`` executes the solution notebooks (copies in memory:
-the files on disk are never written) and writes the answer key from what they record. It fails
-if a number the notebooks' prose quotes disagrees with its computation (see
-:mod:`handson_lab.quotes`).
+``handson-lab key [NOTEBOOK ...] [--out DIR] [--executed DIR]`` executes the solution notebooks
+(copies in memory: the files on disk are never written) and writes the answer key from what they
+record; ``--executed`` also saves each notebook as it ran, outputs and all. It fails if a number
+the notebooks' prose quotes disagrees with its computation (see :mod:`handson_lab.quotes`).
 
 ``handson-lab student [NOTEBOOK ...] --out DIR [--key KEY.json]`` writes the student edition of
 each notebook (see :mod:`handson_lab.student`); with ``--key``, it fails if an edition shows a
@@ -90,11 +90,13 @@ def execute(path: Path, *, timeout: int = 600) -> list[str]:
     return execute_checked(path, timeout=timeout)[0]
 
 
-def execute_checked(path: Path, *, timeout: int = 600) -> tuple[list[str], list, dict]:
+def execute_checked(path: Path, *, timeout: int = 600,
+                    save_to: Path | None = None) -> tuple[list[str], list, dict]:
     """:func:`execute`, evaluating the numbers its prose quotes where the prose stands.
 
     Returns the stderr lines, the notebook's quotes (:func:`handson_lab.quotes.find_quotes`)
-    and what their expressions evaluated to (:func:`handson_lab.quotes.read_probes`).
+    and what their expressions evaluated to (:func:`handson_lab.quotes.read_probes`). With
+    ``save_to``, the notebook as it ran (its outputs, without the probes) is written there.
     """
     from . import quotes
 
@@ -112,6 +114,10 @@ def execute_checked(path: Path, *, timeout: int = 600) -> tuple[list[str], list,
     evaluated = quotes.read_probes(nb.cells, probes)
     index = [i for i, cell in enumerate(nb.cells) if i not in probes]  # the notebook's own
     assert len(index) == original
+    if save_to is not None:
+        ran = nbformat.from_dict(nb)
+        ran.cells = [nb.cells[i] for i in index]
+        nbformat.write(ran, save_to)
     stderr = [f"{path.name}, cell {k}: {out.get('text', '').strip()}"
               for k, i in enumerate(index) if nb.cells[i].cell_type == "code"
               for out in nb.cells[i].get("outputs", [])
@@ -128,8 +134,10 @@ class KeyBuild(NamedTuple):
     quote_problems: list[str]
 
 
-def build_key(notebooks: list[Path], out: Path, *, timeout: int = 600) -> KeyBuild:
-    """Execute ``notebooks``, collect what they record, write the key into ``out``.
+def build_key(notebooks: list[Path], out: Path, *, timeout: int = 600,
+              executed: Path | None = None) -> KeyBuild:
+    """Execute ``notebooks``, collect what they record, write the key into ``out`` (and each
+    notebook as it ran, outputs and all, into ``executed``, under its own name).
 
     The key also lists the notebooks' prose answers (nbgrader Markdown answer cells) for
     grading by hand. Every number the notebooks' prose quotes with a tag
@@ -162,7 +170,8 @@ def build_key(notebooks: list[Path], out: Path, *, timeout: int = 600) -> KeyBui
         try:
             for nb in notebooks:
                 print(f"executing {nb} ...", flush=True)
-                lines, found, evaluated = execute_checked(nb, timeout=timeout)
+                lines, found, evaluated = execute_checked(
+                    nb, timeout=timeout, save_to=None if executed is None else executed / nb.name)
                 stderr += lines
                 quoted.append((nb, found, evaluated))
         finally:
@@ -216,13 +225,19 @@ def _key_command(parser, args) -> int:
     notebooks = _notebooks(parser, args)
     if args.timeout <= 0:
         parser.error(f"--timeout must be a positive number of seconds, got {args.timeout}")
-    refusal = _refusal(sorted(args.out.glob("answer-key.*")), args.force)
+    ran = [] if args.executed is None else [args.executed / nb.name for nb in notebooks]
+    if any(r.resolve() == nb.resolve() for r, nb in zip(ran, notebooks)):
+        parser.error(f"--executed {args.executed}: the run would replace the notebooks "
+                     "themselves; give another folder")
+    refusal = _refusal(sorted(args.out.glob("answer-key.*")) + ran, args.force)
     if refusal:
         return _fail("key", refusal)
     _out_dir(parser, args.out)
+    if args.executed is not None:
+        _out_dir(parser, args.executed, "--executed")
     try:
         recs, stderr, disagree = build_key([nb.resolve() for nb in notebooks], args.out,
-                                           timeout=args.timeout)
+                                           timeout=args.timeout, executed=args.executed)
     except MarkupError as exc:
         print(f"solution markup: {exc}", file=sys.stderr)
         return 1
@@ -513,7 +528,10 @@ def main(argv: list[str] | None = None) -> int:
     k.add_argument("--out", type=Path, default=Path("answer-key"),
                    help="output folder (default: ./answer-key)")
     k.add_argument("--timeout", type=int, default=600, help="per-cell timeout, s")
-    k.add_argument("--force", action="store_true", help="replace an answer key already there")
+    k.add_argument("--executed", type=Path, metavar="DIR",
+                   help="also save each notebook as it ran (outputs and all) into DIR")
+    k.add_argument("--force", action="store_true",
+                   help="replace an answer key (and saved notebooks) already there")
 
     s = sub.add_parser("student", help="write the student edition of the solution notebooks")
     s.add_argument("notebooks", nargs="*", type=Path,

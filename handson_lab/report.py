@@ -25,8 +25,10 @@ guessed from the text:
   interactive panels' widget views and what went to stderr are left out.
 
 The title block gives the course, the module, the student's name (``--name``, or the
-notebook's ``metadata.authors``) and the date. ``--with-feedback`` appends the feedback file
-that ``handson-lab grade`` writes (:mod:`handson_lab.grading`).
+notebook's ``metadata.authors``) and the date. The PDF is printed on A4 or US Letter
+(``--paper``; by default the paper of the user's locale, :func:`default_paper`).
+``--with-feedback`` appends the feedback file that ``handson-lab grade`` writes
+(:mod:`handson_lab.grading`).
 
 See Also
 --------
@@ -43,6 +45,7 @@ import html
 import os
 import re
 import shutil
+import subprocess
 import time
 from pathlib import Path
 
@@ -51,13 +54,18 @@ from .markup import BEGIN, END, exercise_of, is_record_call, nbgrader_meta, pars
 from .sandbox import Limits
 from .student import CODE_STUB, TEXT_STUB
 
-__all__ = ["COURSE", "EXERCISE_HEADING", "HIDE_INPUT", "ReportError", "sections",
-           "report_notebook", "execute", "chromium_path", "render", "figures", "today",
-           "add_arguments", "report_command"]
+__all__ = ["COURSE", "EXERCISE_HEADING", "HIDE_INPUT", "PAPERS", "ReportError", "sections",
+           "report_notebook", "execute", "chromium_path", "default_paper", "render", "figures",
+           "today", "add_arguments", "report_command"]
 
 #: The course, as the title block names it (a notebook's ``metadata.handson_lab.course``
 #: overrides it).
 COURSE = "ME 403 Introduction to Robotics · HandsOn-SEA laboratory modules"
+
+#: The papers the PDF is printed on: ``--paper``'s names and Chromium's (Playwright's
+#: ``page.pdf(format=...)``), with their sizes in mm, width by height, as glibc's locales give
+#: them (``locale -k LC_PAPER``; ISO 216 for A4, ANSI/ASME Y14.1 for Letter).
+PAPERS = {"a4": ("A4", (210, 297)), "letter": ("Letter", (216, 279))}
 
 #: A section heading that names an exercise of the handout.
 EXERCISE_HEADING = re.compile(r"^##\s+(Pre-lab|Lab)\s+\d+\b")
@@ -75,6 +83,12 @@ _UNSOLVED = re.compile(r"(?P<name>[A-Za-z_]\w*)(?: is|,|:) not computed yet[:,] 
 _NEEDS = "# Needs the results of "
 _WIDGET = "application/vnd.jupyter.widget-view+json"
 _IMAGES = ("image/png", "image/jpeg", "image/svg+xml")
+#: matplotlib's animation player (``anim.to_jshtml()``): its frames embedded as data URLs (a
+#: backslash and a newline break the base64 lines), the first shown until it plays.
+_PLAYER = '<div class="animation">'
+_FIRST_FRAME = re.compile(r'frames\[0\] = "data:image/(?P<fmt>png|jpeg);base64,'
+                          r'(?P<data>[A-Za-z0-9+/=\\\s]+)"')
+_FRAMES = re.compile(r"var frames = new Array\((?P<n>\d+)\)")
 #: Where browsers usually are; ``HANDSON_BROWSER_CHROMIUM`` names another (as the browser
 #: tests read it).
 _CHROMIUMS = ("/usr/bin/chromium", "chromium", "chromium-browser", "google-chrome",
@@ -91,6 +105,7 @@ _CSS = """<style>
   padding: .2em .8em; white-space: pre-wrap; }
 .handson-stopped { border-left: 4px solid #999; color: #555; font-style: italic;
   padding: .2em .8em; }
+.handson-caption { color: #555; font-size: 90%; font-style: italic; margin: .2em 0 .8em; }
 img { max-width: 100%; break-inside: avoid; page-break-inside: avoid; }
 .jp-InputArea pre, .jp-OutputArea pre { white-space: pre-wrap; overflow-wrap: anywhere; }
 h2, h3 { break-after: avoid; page-break-after: avoid; }
@@ -203,8 +218,27 @@ def _one_line(text: str, n: int = 240) -> str:
     return text if len(text) <= n else text[:n - 1] + "…"
 
 
+def _still(page: str):
+    """An animation player's first frame, as an output with a caption; ``None`` if ``page`` is
+    not a player with its frames embedded."""
+    import nbformat
+
+    frame = _FIRST_FRAME.search(page) if _PLAYER in page else None
+    if frame is None:
+        return None
+    data = re.sub(r"[\\\s]", "", frame.group("data"))
+    count = _FRAMES.search(page)
+    what = f"{count.group('n')} frames" if count else "frames"
+    caption = f"An animation ({what}): its first frame. The notebook plays it."
+    return nbformat.v4.new_output("display_data", data={
+        "text/html": f'<img src="data:image/{frame.group("fmt")};base64,{data}" '
+                     f'alt="{html.escape(caption)}"><p class="handson-caption">'
+                     f"{html.escape(caption)}</p>", "text/plain": caption})
+
+
 def _outputs(outputs: list, stubs: list[str]) -> list:
-    """The outputs the report shows: no widget views or stderr; errors in one line."""
+    """The outputs the report shows: no widget views or stderr; errors in one line; an
+    animation's player as its first frame (a page prints no player)."""
     import nbformat
 
     kept = []
@@ -221,6 +255,10 @@ def _outputs(outputs: list, stubs: list[str]) -> list:
                 if not data:
                     continue
                 out = nbformat.v4.new_output("display_data", data=data)
+            page = data.get("text/html", "")
+            still = _still("".join(page) if isinstance(page, list) else str(page))
+            if still is not None:
+                out = still
         if kind == "error":
             ename, evalue = out.get("ename", ""), out.get("evalue", "")
             if ename == "NotImplementedError" and any(evalue.startswith(f"{s}:") for s in stubs):
@@ -405,7 +443,24 @@ def chromium_path() -> str | None:
     return None
 
 
-def _exporter(fmt: str, chromium: str | None):
+def default_paper() -> str:
+    """The paper of the user's locale (``LC_PAPER``, read through glibc's ``locale``): ``"letter"``
+    where the locale prints on US Letter (the US, Canada, Mexico, ...), ``"a4"`` elsewhere and
+    where it cannot be read (a system without glibc's ``locale``)."""
+    try:
+        r = subprocess.run(["locale", "-k", "LC_PAPER"], capture_output=True, text=True,
+                           timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "a4"
+    size = dict(line.split("=", 1) for line in r.stdout.splitlines() if "=" in line)
+    try:
+        mm = (int(size["width"]), int(size["height"]))
+    except (KeyError, ValueError):
+        return "a4"
+    return next((name for name, (_, dims) in PAPERS.items() if dims == mm), "a4")
+
+
+def _exporter(fmt: str, chromium: str | None, paper: str = "a4"):
     from nbconvert import HTMLExporter, WebPDFExporter
     from traitlets.config import Config
 
@@ -433,9 +488,12 @@ def _exporter(fmt: str, chromium: str | None):
                 kwargs.setdefault("executable_path", chromium)
                 return await launch(browser_type, *args, **kwargs)
 
+            async def print_page(page):  # webpdf's print, on the paper asked for (not Letter)
+                return await page.pdf(print_background=True, format=PAPERS[paper][0])
+
             BrowserType.launch = given
             try:
-                return super().run_playwright(html, _postprocess)
+                return super().run_playwright(html, _postprocess or print_page)
             finally:
                 BrowserType.launch = launch
 
@@ -448,15 +506,18 @@ def _exporter(fmt: str, chromium: str | None):
     return DebianChromiumPDF(config=config)
 
 
-def render(report, fmt: str = "pdf", chromium: str | None = None) -> bytes:
-    """``report`` (from :func:`report_notebook`) as PDF or HTML bytes, through nbconvert."""
+def render(report, fmt: str = "pdf", chromium: str | None = None, paper: str = "a4") -> bytes:
+    """``report`` (from :func:`report_notebook`) as PDF or HTML bytes, through nbconvert; the
+    PDF on ``paper`` (a key of :data:`PAPERS`)."""
     if fmt not in ("pdf", "html"):
         raise ReportError(f"unknown format {fmt!r}: pdf or html")
+    if paper not in PAPERS:
+        raise ReportError(f"unknown paper {paper!r}: " + " or ".join(PAPERS))
     if fmt == "pdf" and chromium is None:
         raise ReportError("no Chromium to print the PDF: install chromium (Debian: apt-get "
                           "install chromium) or set HANDSON_BROWSER_CHROMIUM, or give "
                           "--format html")
-    body, _ = _exporter(fmt, chromium).from_notebook_node(report)
+    body, _ = _exporter(fmt, chromium, paper).from_notebook_node(report)
     return body if isinstance(body, bytes) else body.encode("utf-8")
 
 
@@ -476,6 +537,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--date", help="the date in the title block (default: today)")
     parser.add_argument("--format", choices=["pdf", "html"], default="pdf",
                         help="pdf (printed by Chromium; the default) or html")
+    parser.add_argument("--paper", choices=list(PAPERS),
+                        help="the PDF's paper (default: the locale's, LC_PAPER; a4 if it names "
+                             "neither)")
     parser.add_argument("--execute", action="store_true",
                         help="run the notebook first, in its folder, instead of using its saved "
                              "outputs (the notebook file is not changed)")
@@ -529,6 +593,7 @@ def report_command(parser, args) -> int:
                               "install chromium) or set HANDSON_BROWSER_CHROMIUM; or give "
                               "--format html")
     out_dir(parser, folder)
+    paper = args.paper or (default_paper() if args.format == "pdf" else "a4")
     if args.execute:
         print(f"running {args.notebook} ({limits.cell_timeout:g} s a cell, "
               f"{limits.notebook_timeout:g} s in all) ...", flush=True)
@@ -537,12 +602,13 @@ def report_command(parser, args) -> int:
                           module=submission_module(nb, args.notebook), source=args.notebook.name,
                           executed=args.execute, feedback=feedback)
     try:
-        data = render(doc, args.format, chromium)
+        data = render(doc, args.format, chromium, paper)
     except (RuntimeError, ImportError) as exc:  # nbconvert and Playwright say what failed
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         return fail("report", f"the {args.format.upper()} could not be made: {first}")
     target.write_bytes(data)
     missing = doc.metadata["handson_lab"]["unanswered"]
-    print(f"wrote {target}: {figures(doc)} figure(s); not answered: "
+    on = f" ({PAPERS[paper][0]})" if args.format == "pdf" else ""
+    print(f"wrote {target}{on}: {figures(doc)} figure(s); not answered: "
           + (", ".join(missing) if missing else "none"))
     return 0

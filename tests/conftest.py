@@ -43,6 +43,31 @@ def run_once(tmp_path_factory):
     return run
 
 
+@pytest.fixture(scope="session")
+def course_key(run_once):
+    """``handson-lab key`` over every solution notebook, once for the whole test run (one
+    xdist worker runs it, the others wait): ``{"returncode", "stdout", "stderr", "folder"}``,
+    the folder holding ``answer-key.*`` and ``executed/<notebook>``, each notebook as it ran
+    (the tests that need a solution's outputs read them there instead of running it again)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    notebooks = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("[0-9]*.ipynb"))
+
+    def make_key(out):
+        r = subprocess.run([sys.executable, "-m", "handson_lab.cli", "key",
+                            *map(str, notebooks), "--out", str(out),
+                            "--executed", str(out / "executed")],
+                           # six notebooks one after another: minutes alone, but up to half an
+                           # hour on a machine that runs other suites beside this one
+                           capture_output=True, text=True, timeout=2400)
+        return {"returncode": r.returncode, "stdout": r.stdout, "stderr": r.stderr}
+
+    folder, info = run_once("course-key", make_key)
+    return {**info, "folder": folder}
+
+
 def stub_messages(source: str) -> list[str]:
     """The messages of the stubs' ``raise NotImplementedError(...)`` in a cell of a student
     edition (for the tests that check what an unsolved edition says)."""

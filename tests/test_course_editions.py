@@ -32,19 +32,11 @@ PRELAB_EXERCISES = {"m1": 6, "m2": 4, "m3": 3, "m4": 2, "m5": 2, "m6": 0}
 
 
 @pytest.fixture(scope="module")
-def course(run_once):
-    """The key command's run over every notebook (once for all xdist workers)."""
-    def make_key(out):
-        r = subprocess.run([sys.executable, "-m", "handson_lab.cli", "key",
-                            *map(str, NOTEBOOKS), "--out", str(out)],
-                           # six notebooks one after another: minutes alone, but up to half an
-                           # hour on a machine that runs other suites beside this one
-                           capture_output=True, text=True, timeout=2400)
-        return {"returncode": r.returncode, "stdout": r.stdout, "stderr": r.stderr}
-
-    out, info = run_once("course-key", make_key)
+def course(course_key):
+    """The key command's run over every notebook (conftest's, once for all xdist workers)."""
+    info = dict(course_key)
     assert info["returncode"] == 0, info["stdout"] + info["stderr"]
-    info["path"] = out / "answer-key.json"
+    info["path"] = info["folder"] / "answer-key.json"
     info["key"], info["by_hand"] = read_key(info["path"])
     return info
 

@@ -1,13 +1,15 @@
 """The report a student hands in (``handson-lab report``), read back as its reader sees it.
 
-For each module, the solution notebook and a half-solved edition (the student edition with every
-other exercise filled back from the solution) are run once, saved with their outputs as a
-student saves them, and reported as PDF; the PDF's text (poppler's ``pdftotext``) and images
+For each module, the solution notebook as the answer key's run saved it (conftest's
+``course_key``, shared with the key's tests) and a half-solved edition (the student edition with
+every other exercise filled back from the solution), run here and saved with its outputs as a
+student saves it, are reported as PDF; the PDF's text (poppler's ``pdftotext``) and images
 (``pdfimages``) are checked against the notebook. Under pytest-xdist each module's runs happen
 once, on whichever worker asks first. The instructor's side (grade the same file, append the
 feedback) and the refusals run on the small fixture notebook.
 """
 import json
+import os
 import re
 import subprocess
 import sys
@@ -60,17 +62,18 @@ def labels(nb) -> list[str]:
                               if nbgrader_meta(c).get("grade_id")))
 
 
-def _make(path: Path, folder: Path) -> dict:
-    """Run the solution and the half-solved edition of ``path`` once, save both with their
-    outputs, and report each as PDF."""
+def _make(path: Path, executed: Path, folder: Path) -> dict:
+    """Run the half-solved edition of ``path`` once, save it and the solution as the key's run
+    left it (``executed``) with their outputs, and report each as PDF."""
     solution = nbformat.read(path, as_version=4)
     exercises = labels(solution)
     filled = exercises[::2]
     half = student.fill_in(student.student_edition(solution, source_name=path.name), solution,
                            filled)
     done = {}
-    for kind, nb, name in (("solution", solution, SOLVER), ("half", half, None)):
-        ran = report.execute(nb, path.parent, LIMITS)
+    for kind, nb, name in (("solution", None, SOLVER), ("half", half, None)):
+        ran = (nbformat.read(executed, as_version=4) if nb is None
+               else report.execute(nb, path.parent, LIMITS))
         if name:
             ran.metadata["authors"] = [{"name": name}]  # the report reads it from there
         saved = folder / kind / path.name
@@ -84,9 +87,11 @@ def _make(path: Path, folder: Path) -> dict:
 
 
 @pytest.fixture(scope="module", params=NOTEBOOKS, ids=lambda p: p.name[:2])
-def made(request, run_once):
+def made(request, run_once, course_key):
     path = request.param
-    _, info = run_once(f"report-{path.stem}", lambda folder: _make(path, folder))
+    assert course_key["returncode"] == 0, course_key["stdout"] + course_key["stderr"]
+    executed = course_key["folder"] / "executed" / path.name
+    _, info = run_once(f"report-{path.stem}", lambda folder: _make(path, executed, folder))
     for kind in ("solution", "half"):
         assert info[kind]["returncode"] == 0, info[kind]["stdout"] + info[kind]["stderr"]
     return info
@@ -189,6 +194,37 @@ def test_the_feedback_is_appended_and_the_notebook_left_as_it_was(graded_fixture
     assert len(again.stderr.strip().splitlines()) == 1
 
 
+def _page_mm(pdf: Path) -> tuple[float, float]:
+    """The first page's width and height, mm (poppler's ``pdfinfo`` gives points, 1/72 in)."""
+    info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True,
+                          check=True).stdout
+    w, h = re.search(r"Page size:\s+([\d.]+) x ([\d.]+) pts", info).groups()
+    return float(w) * 25.4 / 72, float(h) * 25.4 / 72
+
+
+#: The papers' sizes, mm: A4 by ISO 216, US Letter 8.5 by 11 in.
+PAPER_MM = {"a4": (210, 297), "letter": (215.9, 279.4)}
+
+
+def test_the_paper_is_the_locales_unless_one_is_asked_for(tmp_path):
+    # the locale's: glibc's own data for a Letter and an A4 country, compiled here (LOCPATH)
+    for name, paper in (("en_US", "letter"), ("de_DE", "a4")):
+        subprocess.run(["localedef", "-i", name, "-f", "UTF-8", str(tmp_path / f"{name}.UTF-8")],
+                       check=True, capture_output=True)
+        r = subprocess.run([sys.executable, "-c", "from handson_lab.report import default_paper;"
+                            " print(default_paper())"], capture_output=True, text=True,
+                           env={**os.environ, "LOCPATH": str(tmp_path), "LC_ALL": f"{name}.UTF-8"})
+        assert r.stdout.strip() == paper, (name, r.stdout, r.stderr)
+    # the report: on this machine's locale's paper, or on the one asked for
+    default = report.default_paper()
+    other = next(p for p in report.PAPERS if p != default)
+    for args, paper in (([], default), (["--paper", other], other)):
+        r = cli("report", FIXTURE, "--name", STUDENT, *args, "--out", tmp_path / paper)
+        assert r.returncode == 0 and f"({report.PAPERS[paper][0]})" in r.stdout, r.stderr
+        assert _page_mm(tmp_path / paper / f"{FIXTURE.stem}-report.pdf") == pytest.approx(
+            PAPER_MM[paper], abs=0.5)
+
+
 def test_execute_runs_every_cell_and_shows_each_failure_in_one_line(tmp_path):
     nb = nbformat.v4.new_notebook(cells=[
         nbformat.v4.new_markdown_cell("# Module 6 — A test\n\n## Pre-lab 1 — Three cells"),
@@ -209,11 +245,44 @@ def test_execute_runs_every_cell_and_shows_each_failure_in_one_line(tmp_path):
     assert path.read_bytes() == before
 
 
+def test_an_animation_shows_as_its_first_frame(tmp_path):
+    import base64
+    import io
+
+    import matplotlib.image
+    from matplotlib.animation import FuncAnimation
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    fig = Figure(figsize=(2, 1), dpi=50)
+    colours = ["red", "blue", "green"]
+    canvas = fig.add_artist(Rectangle((0, 0), 1, 1, transform=fig.transFigure))
+
+    def draw(k):  # the whole figure in the frame's colour
+        canvas.set_color(colours[k])
+        return [canvas]
+
+    player = FuncAnimation(fig, draw, frames=len(colours)).to_jshtml()
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_markdown_cell("# Module 5 — A test\n\n## Lab 1 — In motion"),
+        nbformat.v4.new_code_cell("HTML(anim.to_jshtml())", outputs=[nbformat.v4.new_output(
+            "execute_result", data={"text/html": player, "text/plain": "<HTML>"},
+            execution_count=1)])])
+    doc = report.report_notebook(nb, name=STUDENT, date="2026-12-22")
+    assert report.figures(doc) == 1
+    page = report.render(doc, "html").decode()
+    assert "anim-controls" not in page and "An animation (3 frames): its first frame" in page
+    src = re.search(r'<img [^>]*src="data:image/png;base64,([^"]+)"', page).group(1)
+    pixels = matplotlib.image.imread(io.BytesIO(base64.b64decode(src)), format="png")
+    assert pixels[pixels.shape[0] // 2, pixels.shape[1] // 2][:3].tolist() == [1.0, 0.0, 0.0]
+
+
 @pytest.mark.parametrize("args, culprit", [
     (["--date", "today"], "--name"),  # the fixture names no author
     (["--name", STUDENT, "--with-feedback", "no-such.md"], "--with-feedback"),
     (["--name", STUDENT, "--timeout", "0"], "cell_timeout"),
     (["--name", STUDENT, "--format", "docx"], "--format"),
+    (["--name", STUDENT, "--paper", "a5"], "--paper"),
 ])
 def test_a_bad_argument_ends_in_one_line_naming_it(tmp_path, args, culprit):
     r = cli("report", FIXTURE, "--out", tmp_path, *args)
