@@ -20,9 +20,14 @@ What it prints (every figure wall time, best of five unless said; the machine's 
 
 from __future__ import annotations
 
+import os
+
+# The kernels of `make lab` (tools/lab.py) and of the hub run on one OpenBLAS thread: its helper
+# threads would otherwise spin beside the fits' small matrix products and double the CPU time.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import math
-import os
 import subprocess
 import sys
 import tempfile
