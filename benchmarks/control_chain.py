@@ -31,8 +31,7 @@ One sample ``k`` (time ``k*ts``), in the order the firmware runs it:
    edge (two counts in one sample, as in 4 N sweeps near full speed, count twice;
    ``test_two_counts_in_one_sample_at_4_n``); velocity P 1.2 V/(rad/s) on it from the start;
 6. amplifier: the command clipped to +-v_max; with the computation delay, applied from ``k+1``;
-7. friction: the creep-band torque from the rotor speed at ``k``, held over the sample, of the
-   Stribeck curve's magnitude (``stiction*tau_c`` at rest, ``tau_c`` above ``omega_st``);
+7. friction: the creep-band Coulomb torque from the rotor speed at ``k``, held over the sample;
 8. plant: ``x[k+1] = Ad x[k] + Bd [V, tau_fric]`` (``robot.discrete``); the force filter
    0.004988/(z - 0.995) steps on the zeroed counts of sample ``k``.
 
@@ -143,9 +142,6 @@ def discrete_module6_loop(robot, force_kp: float | None = None,
     offset = float(chain.hall_offset)
     W = int(chain.capture_counts)
     vmax, tau_c, omega_s = p.v_max, p.tau_c, p.omega_s
-    # the Stribeck curve: static friction stiction*tau_c at rest, tau_c above omega_st
-    stiction = p.stiction if "stiction" in p else 1.0
-    omega_st = p.omega_st if "omega_st" in p else 1.0
     sat, delay = ni.voltage_saturation, ni.computation_delay
     quant_e, quant_f, fric = ni.encoder_quantization, ni.force_quantization, ni.friction
     (V_PREV, C_PREV, A_PREV, CAP, ZSUM, ZERO, FILT, READ, VNEW, VUSED,
@@ -205,8 +201,7 @@ def discrete_module6_loop(robot, force_kp: float | None = None,
         volts = s[V_PREV] if delay else applied
         nxt[V_PREV] = applied
         # 7. friction, held over the sample
-        magnitude = tau_c * (1.0 + (stiction - 1.0) * math.exp(-(s[iw] / omega_st) ** 2))
-        tau = -magnitude * min(max(s[iw] / omega_s, -1.0), 1.0) if fric else 0.0
+        tau = -tau_c * min(max(s[iw] / omega_s, -1.0), 1.0) if fric else 0.0
         # 8. plant (exact ZOH) and the force filter
         out = np.array(nxt)
         out[:nx] = Ad @ x[:nx] + b_volts * volts + b_fric * tau

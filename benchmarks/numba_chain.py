@@ -23,7 +23,7 @@ import control_chain
 @njit(cache=True)
 def _loop(ref, noise, Ad, b_volts, b_fric, c_defl, ia, iw, q, pulley_rad_per_count, hall_rad,
           fa, fb, n_hold, n_cal, n_en, width, offset, W, vmax, tau_c, omega_s, kpf, kpv,
-          hall_n, sat, delay, quant_e, quant_f, fric, ts, logged, stiction, omega_st):
+          hall_n, sat, delay, quant_e, quant_f, fric, ts, logged):
     K, B = ref.shape
     nx = Ad.shape[0]
     x = np.zeros(nx)
@@ -82,9 +82,7 @@ def _loop(ref, noise, Ad, b_volts, b_fric, c_defl, ia, iw, q, pulley_rad_per_cou
             applied = min(max(command, -vmax), vmax) if sat else command
             volts = v_prev if delay else applied
             v_prev = applied
-            # the Stribeck curve: stiction*tau_c at rest, tau_c above omega_st
-            mag = tau_c * (1.0 + (stiction - 1.0) * math.exp(-(x[iw] / omega_st) ** 2))
-            tau = -mag * min(max(x[iw] / omega_s, -1.0), 1.0) if fric else 0.0
+            tau = -tau_c * min(max(x[iw] / omega_s, -1.0), 1.0) if fric else 0.0
             for i in range(nx):
                 acc = b_volts[i] * volts + b_fric[i] * tau
                 for j in range(nx):
@@ -118,7 +116,5 @@ def plain_module6_run(robot, refs: np.ndarray, noise: np.ndarray) -> np.ndarray:
           int(chain.capture_counts), p.v_max, p.tau_c, p.omega_s,
           float(gains["force_kp"][0]), float(gains["velocity_kp"][0]),
           control_chain.HALL_N_PER_COUNT, ni.voltage_saturation, ni.computation_delay,
-          ni.encoder_quantization, ni.force_quantization, ni.friction, ts, logged,
-          float(p.stiction) if "stiction" in p else 1.0,
-          float(p.omega_st) if "omega_st" in p else 1.0)
+          ni.encoder_quantization, ni.force_quantization, ni.friction, ts, logged)
     return logged

@@ -150,8 +150,7 @@ def reproduce_specs(params: ParameterSet = PAPER_DEVICE, *, seed: int = 0) -> li
 #: What each figure of :func:`predict_specs` rests on.
 PREDICTION_BASIS = {
     "velocity bandwidth": "predicted: the original velocity Bode test, not used in the fit",
-    "small force bandwidth": "fitted: the 1 N and 2 N logs identified kf, bm and the "
-                             "friction",
+    "small force bandwidth": "fitted: the 1 N and 2 N logs identified kf, bm and tau_c",
     "large force bandwidth": "predicted: 4 N was not logged; read as LAUNCH.m's largest",
     "nominal speed": "predicted: bm and tau_c come from the force logs, not from a speed test",
     "continuous force": "by construction: i_cont is defined from it",

@@ -105,9 +105,8 @@ _EXTRA = (
         source="chosen; with bm it sets the top speed",
         reading="0.5 mN*m is the torque of about 31 mA of motor current: the motor's own brush "
                 "and bearing friction plus the low-speed losses of the planetary gearhead and "
-                "the preloaded friction drive, kept small. This device has no stiction (stiction = "
-                "1; the identified one has): inside the creep band it is a viscous term "
-                "(tau_c/omega_s), so a PD loop settles "
+                "the preloaded friction drive, kept small. The model has no stiction: inside "
+                "the creep band it is a viscous term (tau_c/omega_s), so a PD loop settles "
                 "without a friction dead band; the steady error a student sees comes from the "
                 "encoder's counts. Lumped at the rotor rather than the gearhead node because the "
                 "rotor's inertia is 26 times the gear node's, so the explicit per-step friction "
@@ -117,22 +116,8 @@ _EXTRA = (
         source="numerical choice",
         reading="below |omega| = omega_s the friction torque grows linearly with speed "
                 "(tau_c*omega/omega_s) instead of switching sign; the band must exceed "
-                "2*stiction*tau_c*Ts/Ja (0.8 rad/s at stiction 1) for the per-step friction update to be stable. 5 rad/s "
+                "2*tau_c*Ts/Ja = 0.8 rad/s for the per-step friction update to be stable. 5 rad/s "
                 "of the motor is 0.06 rad/s at the gear output"),
-    Parameter(
-        "stiction", "static friction of the drive over its Coulomb friction tau_c", 1.0, "-",
-        source="chosen: none (1); identified on the real robot's force sweeps in "
-               "IDENTIFIED_DEVICE",
-        reading="the friction's magnitude follows the Stribeck curve tau_c*(1 + (stiction - 1)*"
-                "exp(-(omega/omega_st)^2)) (B. Armstrong-Helouvry, P. Dupont, C. Canudas de Wit, "
-                "\"A survey of models, analysis tools and compensation methods for the control "
-                "of machines with friction\", Automatica 30(7), 1994): stiction*tau_c at rest, "
-                "falling to tau_c above omega_st. The handout names stiction among the drive's "
-                "imperfections the velocity loop must overcome; 1 leaves it out"),
-    Parameter(
-        "omega_st", "Stribeck speed of the drive's friction (motor side)", 80.0, "rad/s",
-        source="chosen (no effect while stiction = 1); identified in IDENTIFIED_DEVICE",
-        reading="the speed over which the static friction falls to the Coulomb friction"),
     Parameter(
         "Lh", "lever arm from the handle's pivot to where the hand pushes", _LH, "m", 62.0, "mm",
         source="handout Table 2 (Lh = 62 mm)",
@@ -235,8 +220,6 @@ _RIDGE = ("force logs alone cannot separate the flexure's stiffness from the dri
 
 #: The identified values (SI), as :data:`IDENTIFIED_DEVICE` holds them with their readings.
 IDENTIFIED: dict[str, float] = {k: float(v) for k, v in _FIT["values"].items()}
-for _s in ("stiction", "omega_st"):        # a store written before they were identified
-    IDENTIFIED.setdefault(_s, next(p.value for p in _EXTRA if p.symbol == _s))
 _IDENTIFIED_PARAMS = {
     "kf": Parameter(
         "kf", "effective stiffness of the cross flexure pivot, as the force loop sees it",
@@ -257,18 +240,6 @@ _IDENTIFIED_PARAMS = {
         reading="set mostly by the phase lag and the gain lost at the lowest frequencies, which "
                 "shrink as the amplitude grows, as a Coulomb friction's do; 1 sigma "
                 f"{100 * _FIT['sigma']['tau_c']:.0f} % in the fit"),
-    "stiction": Parameter(
-        "stiction", "static friction of the drive over its Coulomb friction tau_c",
-        IDENTIFIED["stiction"], "-", source=_IDENT_SRC,
-        reading="the Stribeck curve's peak at rest (see DEVICE's stiction): set by the gain the "
-                "real robot loses at 0.5 to 1.5 Hz, where the rotor turns slowly, and not at "
-                "10 to 12 Hz, where a larger Coulomb friction would cost gain; 1 sigma "
-                f"{100 * _FIT['sigma'].get('stiction', math.nan):.0f} % in the fit"),
-    "omega_st": Parameter(
-        "omega_st", "Stribeck speed of the drive's friction (motor side)",
-        IDENTIFIED["omega_st"], "rad/s", source=_IDENT_SRC,
-        reading="the speed over which the static friction falls to tau_c; 1 sigma "
-                f"{100 * _FIT['sigma'].get('omega_st', math.nan):.0f} % in the fit"),
 }
 
 #: The virtual robot identified on the real robot's logs: :data:`DEVICE` with the flexure's

@@ -101,13 +101,3 @@ def test_two_counts_in_one_sample_at_4_n(runs):
     engine = simulate(robot, p6.controller, ref, log_every=1, seed=0).force_meas[0]
     ours = cc.run_module6_trial(robot, 6.0, amplitude, trial_time=0.3, noise=noise[:, 0])
     assert np.max(np.abs(ours.force_logged - engine)) < TOL_N
-
-
-def test_a_missing_stribeck_peak_is_caught(runs):
-    """The comparison sees the friction's static part: the identified robot's, left out on the
-    python-control side only."""
-    robot = runs["robot"]
-    assert robot.params.stiction > 1.0
-    tri = cc.run_module6_trial(robot.replace(stiction=1.0), FREQS[0], AMPLITUDE,
-                               trial_time=SHORT, noise=runs["noise"][:, 0])
-    assert np.max(np.abs(tri.force_logged - runs["engine"][0, :tri.force.size])) > 1e3 * TOL_N

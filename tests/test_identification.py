@@ -35,10 +35,11 @@ def test_the_labs_robot_is_the_fit_on_both_logs():
     assert not device.IDENTIFICATION["both"]["at_bound"]
 
 
-#: Targets the fit on both logs misses (README, "Calibration"): the real robot still loses a
-#: little more gain at 0.5 Hz than the model (about 0.13 dB at both amplitudes), lags it by
-#: 8-12 degrees at 11-12 Hz at 1 N, and peaks 1 Hz lower at 2 N. Each fails the day it is met.
-MISSED = {(1.0, "phase_rms_deg"), (1.0, "low_db"), (2.0, "low_db"), (2.0, "peak_hz")}
+#: Targets the fit on both logs misses (README, "Calibration"): the real robot loses more gain
+#: at 0.5 Hz than the model (about 0.6 dB at 1 N, 0.4 dB at 2 N), lags it by 8-12 degrees at
+#: 11-12 Hz at 1 N, and peaks 1 Hz lower at 2 N. Each fails the day it is met.
+MISSED = {(1.0, "gain_rms_db"), (1.0, "phase_rms_deg"), (1.0, "low_db"), (2.0, "low_db"),
+          (2.0, "peak_hz")}
 
 
 def _target(amplitude, figure):

@@ -254,27 +254,6 @@ def test_friction_switch_changes_top_speed():
     assert w_off - w_on == pytest.approx(DEVICE.tau_c / b, rel=0.02)
 
 
-@pytest.mark.parametrize("volts, stiction", [(0.05, 1.0), (0.05, 3.0), (2.0, 3.0), (24.0, 3.0)])
-def test_steady_speed_on_the_stribeck_curve(volts, stiction):
-    """A free rotor's steady speed under a constant voltage, by hand: the motor's torque less its
-    back-EMF and viscous losses equals the friction, tau_c*(1 + (stiction - 1)*exp(-(w/w_st)^2))
-    times min(w/omega_s, 1). At 0.05 V the rotor creeps inside the band, slower with the static
-    friction; at 2 V it turns on the Stribeck curve's falling part; at 24 V the static part has
-    died away."""
-    from scipy.optimize import brentq
-
-    p = DEVICE.replace(stiction=stiction, omega_st=80.0)
-    r = Robot(params=p, environment=Free(), nonideal=CLEAN.replace(drive_compliance=False))
-    w_end = simulate(r, lambda t, m, ref: volts, duration=0.3).omega_a[0, -1]
-    b = p.Km / (p.Kb * p.R) + p.bm
-
-    def net(w):
-        tau = p.tau_c * (1 + (stiction - 1) * math.exp(-(w / p.omega_st) ** 2))
-        return volts * p.Km / p.R - b * w - tau * min(w / p.omega_s, 1.0)
-
-    assert w_end == pytest.approx(brentq(net, 0.0, 2e3), rel=2e-3)
-
-
 def test_model_switches_remove_states():
     r = Robot(environment=Free())
     assert "theta_g" not in r.replace(drive_compliance=False).plant.states

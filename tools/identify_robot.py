@@ -4,11 +4,9 @@ phase, cross-validate, and predict a sweep it was not fitted to.
 The handout and the paper fix the motor, the gearing and the flexure's nominal stiffness; they do
 not fix what the force loop's shape depends on most: the flexure's *effective* stiffness as the
 loop sees it (stiffness times the Hall sensor's calibration), the drive's viscous damping and its
-friction, Coulomb (``tau_c``) with a static friction above it at low speed (the Stribeck curve:
-``stiction`` times ``tau_c`` at rest, falling off over ``omega_st``). This script runs the
-original Module 6 protocol on the virtual robot (preset ``module6``, every block of
-``forcesin.slx``: :func:`handson_lab.experiments.amplitude_runs`) and fits those five
-parameters by least squares on every trial of ``BW_1_-1.5.mat`` and
+Coulomb friction. This script runs the original Module 6 protocol on the virtual robot (preset
+``module6``, every block of ``forcesin.slx``: :func:`handson_lab.experiments.amplitude_runs`)
+and fits those three parameters by least squares on every trial of ``BW_1_-1.5.mat`` and
 ``BW_2_-3.mat``: the gain (dB, weighed per 0.3 dB), the phase against the reference (weighed per
 5 degrees) and the trial's mean force against its bias (weighed per 0.085 N, one telemetry step).
 
@@ -29,7 +27,6 @@ import json
 import math
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +39,7 @@ from handson_lab.measure.sweep import SweepResult
 from handson_lab.models.motor import no_load_speed
 from handson_lab.robot import Robot
 
-NAMES = ("kf", "bm", "tau_c", "stiction", "omega_st")   # the parameters identified, SI units
-#: Where a fit starts for a parameter the stored fits do not hold yet (a static friction of
-#: three times the Coulomb one, falling off over 80 rad/s of the rotor: a scratch comparison's).
-FIRST_GUESS = {"stiction": 3.0, "omega_st": 80.0}
+NAMES = ("kf", "bm", "tau_c")                 # the parameters identified, SI units
 LOGS = {1.0: "BW_1_-1.5.mat", 2.0: "BW_2_-3.mat"}
 BIAS_RATIO = -1.5                             # the original protocol's bias, -1.5*A
 #: The bounds of the fit and where they come from.
@@ -56,11 +50,6 @@ BOUNDS = {
                        "on the published bandwidths)"),
     "tau_c": (1e-5, 3e-3, "up to the friction that keeps the 24 V no-load speed within 15 % "
                           "of the published 145 rpm at the gear output (printed below)"),
-    "stiction": (1.0, 4.0, "from none to the static friction at which the per-sample friction "
-                           "update stays stable with the creep band omega_s = 5 rad/s at "
-                           "tau_c = 0.8 mN*m (2*stiction*tau_c*ts/Ja < omega_s, engine.py)"),
-    "omega_st": (5.0, 1000.0, "from the creep band omega_s (below it no Stribeck dip can show) "
-                              "to 1000 rad/s, about 80 % of the rotor's 24 V no-load speed"),
 }
 #: What one unit of each residual is worth: the done-when's gain and phase bars, a log step.
 WEIGHTS = {"gain_db": 0.3, "phase_deg": 5.0, "mean_n": 0.085}
@@ -155,9 +144,8 @@ def fit(real: dict, start: dict, amplitudes) -> dict:
         return np.concatenate([residuals(sims[a], real[a]) for a in amplitudes])
 
     # z = 1 at the start, so that least_squares' relative step (3 %) is 3 % of each parameter
-    # ftol 1e-3: the cost is that of a stick-slip simulation, rough below 0.1 %
     sol = least_squares(residual, np.ones(len(NAMES)), bounds=(lo, hi), diff_step=0.03,
-                        ftol=1e-3, max_nfev=40)
+                        max_nfev=40)
     dof = max(sol.fun.size - len(NAMES), 1)
     cov = np.linalg.pinv(sol.jac.T @ sol.jac) * float(sol.fun @ sol.fun) / dof
     sigma = np.sqrt(np.diag(cov))                     # log units: relative 1 sigma
@@ -212,13 +200,9 @@ def main(argv=None) -> int:
     if args.quick:
         fits = json.loads(STORE.read_text())
     else:
-        stored = device.IDENTIFICATION["both"]["values"]
-        start = {n: stored[n] if n in stored else FIRST_GUESS[n] for n in NAMES}
-        # the three fits at once, one process each (the machine's cores)
-        with ProcessPoolExecutor(max_workers=3) as pool:
-            jobs = {k: pool.submit(fit, real, start, logs) for k, logs in
-                    (("both", [1.0, 2.0]), ("1 N", [1.0]), ("2 N", [2.0]))}
-            fits = {k: job.result() for k, job in jobs.items()}
+        start = {n: device.IDENTIFIED_DEVICE[n].value for n in NAMES}
+        fits = {"both": fit(real, start, [1.0, 2.0]),
+                "1 N": fit(real, start, [1.0]), "2 N": fit(real, start, [2.0])}
     ok = True
     print("fit on both logs:")
     print_fit(fits["both"])

@@ -7,12 +7,10 @@ sample. With the computation delay on, the voltage computed from the samples at 
 from ``t_(k+1)``, as on the C2000 board.
 
 Friction is the one nonlinearity that acts *between* samples. It is evaluated from the rotor speed
-at each sample and held for the sample, like the voltage. Its magnitude follows the Stribeck curve
-``tau_c*(1 + (stiction - 1)*exp(-(omega/omega_st)**2))``: the static friction ``stiction*tau_c``
-at rest, falling to the Coulomb ``tau_c`` above ``omega_st``. Near zero speed a Coulomb law would
-flip sign every sample, so the model uses a creep band (``omega_s``: the friction torque grows
-linearly up to its magnitude), wide enough that this explicit update is stable without sub-steps
-(the band must exceed ``2*stiction*tau_c*ts/Ja``). ``tests/test_robot.py`` checks the whole sampled-data loop, friction
+at each sample and held for the sample, like the voltage. Near zero speed a Coulomb law would flip
+sign every sample, so the model uses a creep band (``omega_s``: the friction torque grows linearly
+up to ``tau_c``), wide enough that this explicit update is stable without sub-steps (the band must
+exceed ``2*tau_c*ts/Ja``). ``tests/test_robot.py`` checks the whole sampled-data loop, friction
 and saturation included, against a stiff integration (Radau, friction continuous in time).
 
 :func:`simulate` prepares a run here (the time grid, the reference, noise and environment at
@@ -280,9 +278,7 @@ def simulate(robot: Robot, controller, reference=0.0, duration: float | None = N
         q=float(q), ts=float(ts), fa=float(fa), fb=float(fb), clip=float(clip),
         omega_s=float(p.omega_s), step=float(step), dz=float(chain.dead_zone),
         wall_a=float(wall["filter"][0]) if wall else 0.0,
-        wall_b=float(wall["filter"][1]) if wall else 0.0,
-        stribeck=float(p.stiction - 1.0) if "stiction" in p else 0.0,
-        omega_st=float(p.omega_st) if "omega_st" in p else 1.0)
+        wall_b=float(wall["filter"][1]) if wall else 0.0)
     b_fric = -p.tau_c * Bd[:, 1] / clip if ni.friction else np.zeros(nx)
     plant_arrays = (np.ascontiguousarray(Ad), np.ascontiguousarray(Bd[:, 0]),
                     np.ascontiguousarray(b_fric), np.ascontiguousarray(Bd[:, 2:]),

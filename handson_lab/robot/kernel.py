@@ -20,8 +20,8 @@ sample ``k`` of one trial, in the order the board runs it:
 6. amplifier: the enable, the voltage clipped to +-v_max; applied a sample later with the
    computation delay;
 7. plant: ``x[k+1] = Ad x + b_V V + b_f tau_f + B_env env`` with the creep-band friction
-   ``tau_f`` from the rotor speed at ``k`` (Coulomb, raised towards the static friction at low
-   speed: the Stribeck curve), then the sensors' filters (velocity estimate, force filter) step.
+   ``tau_f`` from the rotor speed at ``k``, then the sensors' filters (velocity estimate,
+   force filter) step.
 
 The working vector of a trial (one row of ``v``) holds the quantities where
 :class:`~handson_lab.robot.layout._Layout` says; the trace's measurements are linear in it.
@@ -104,8 +104,7 @@ Loop = namedtuple("Loop", [
     # durations in samples, log and check periods
     "n_hold", "n_en", "n_gate", "n_cal", "window", "log_every", "check_every",
     # numbers
-    "q", "ts", "fa", "fb", "clip", "omega_s", "step", "dz", "wall_a", "wall_b", "stribeck",
-    "omega_st",
+    "q", "ts", "fa", "fb", "clip", "omega_s", "step", "dz", "wall_a", "wall_b",
 ])
 
 
@@ -225,9 +224,6 @@ def _advance(k, b, L, u, row, Ad, b_volts, b_fric, b_env, c_defl, xc_next, z, lo
     row[L.applied] = min(max(u, -L.clip), L.clip) if L.sat else u
     if L.fric:                                      # the friction's sign, scaled to the clip
         row[L.fric_sign] = min(max(row[L.fric_sign], -L.clip), L.clip)
-        if L.stribeck != 0.0:                       # times tau(omega)/tau_c: the Stribeck peak
-            w = row[L.i_speed] / L.omega_st
-            row[L.fric_sign] *= 1.0 + L.stribeck * math.exp(-w * w)
     if j >= 0:
         row[L.command] = u
         for i in range(row.shape[0]):
