@@ -26,37 +26,23 @@ CHECKBOX_PRESSES = 10  # an even number: each box ends as it began
 GOAL_MEDIAN_MS, GOAL_MAX_MS = 100.0, 150.0
 
 
-def slider_latencies(session, cell, k, moves=MOVES, warmup=WARMUP):
-    times, splits, direction = [], [], "ArrowRight"
-    while len(times) < moves:
-        state = session.slider_state(cell, k)
-        if direction == "ArrowRight" and state["now"] >= state["max"] - 1e-12:
-            direction = "ArrowLeft"
-        elif direction == "ArrowLeft" and state["now"] <= state["min"] + 1e-12:
-            direction = "ArrowRight"
+def latencies(session, cell, k, checkbox=False, warmup=WARMUP):
+    """Timed presses of slider ``k`` (arrow keys, turning back at the end of its range) or of
+    checkbox ``k`` (the space bar, back and forth: each press switches its block)."""
+    times, splits, key = [], [], " " if checkbox else "ArrowRight"
+    while len(times) < (CHECKBOX_PRESSES if checkbox else MOVES):
+        if not checkbox:
+            state = session.slider_state(cell, k)
+            if key == "ArrowRight" and state["now"] >= state["max"] - 1e-12:
+                key = "ArrowLeft"
+            elif key == "ArrowLeft" and state["now"] <= state["min"] + 1e-12:
+                key = "ArrowRight"
         session.settle(cell)
         time.sleep(0.1)
-        ms = session.timed_press(cell, k, direction)
+        ms = session.timed_press(cell, k, key, checkbox=checkbox)
         if ms is None:
-            raise harness.HarnessError(f"no new image after a key press on slider {k} of the "
-                                       f"panel in cell {cell}")
-        if warmup:
-            warmup -= 1
-        else:
-            times.append(ms)
-            splits.append(session.last_split)
-    return times, splits
-
-
-def checkbox_latencies(session, cell, k, presses=CHECKBOX_PRESSES, warmup=WARMUP):
-    """Space bar on checkbox ``k``, back and forth: each press switches its block."""
-    times, splits = [], []
-    while len(times) < presses:
-        session.settle(cell)
-        time.sleep(0.1)
-        ms = session.timed_press(cell, k, " ", checkbox=True)
-        if ms is None:
-            raise harness.HarnessError(f"no new image after a press on checkbox {k} of the "
+            raise harness.HarnessError(f"no new image after a press on "
+                                       f"{'checkbox' if checkbox else 'slider'} {k} of the "
                                        f"panel in cell {cell}")
         if warmup:
             warmup -= 1
@@ -94,8 +80,7 @@ def main():
                                 + [(k, f"[{label.strip()}]", True) for k, label in
                                    enumerate(session.checkbox_labels(cell))])
                     for k, label, box in controls:
-                        t, splits = (checkbox_latencies if box else slider_latencies)(
-                            session, cell, k)
+                        t, splits = latencies(session, cell, k, checkbox=box)
                         med, mx = statistics.median(t), max(t)
                         trip = statistics.median(a for a, _ in splits)
                         paint = statistics.median(b for _, b in splits)
